@@ -322,8 +322,8 @@ pub fn vocabulary(data: &Data) -> Vec<Candidate> {
         vec![
             param(
                 "center_m",
-                xmin,
-                xmax,
+                0.5 * (xmin + xmax) - 0.5 * span,
+                0.5 * (xmin + xmax) + 0.5 * span,
                 0.5 * (xmin + xmax),
                 0.0,
                 0.1,

@@ -129,13 +129,36 @@ impl Data {
             w,
             has_angle: has_rod && spread > 0.0,
             state_half,
-            velocity_sigma: [
-                cubic_slope_sigma(state_half, dt) * super::noise::quantisation_step(&rec.x)
-                    / 12f64.sqrt(),
-                cubic_slope_sigma(state_half, dt) * super::noise::quantisation_step(&rec.theta)
-                    / 12f64.sqrt(),
-            ],
-        })
+            velocity_sigma: [0.0; 2],
+        }
+        .with_velocity_sigma())
+    }
+
+    fn with_velocity_sigma(mut self) -> Self {
+        let k = cubic_slope_sigma(self.state_half, self.dt) / 12f64.sqrt();
+        self.velocity_sigma = [
+            k * self.encoder_step(Signal::X),
+            k * self.encoder_step(Signal::Theta),
+        ];
+        self
+    }
+
+    /// The encoder step of a signal: found in the data (the smallest gap between
+    /// recorded values), or, when the signal never moved by a count (a cart held by
+    /// its stiction through a free decay), the step its rig declares; a reading that
+    /// stays on one count still carries that count's uncertainty.
+    pub fn encoder_step(&self, s: Signal) -> f64 {
+        let found = super::noise::quantisation_step(self.signal(s));
+        if found > 0.0 {
+            return found;
+        }
+        match s {
+            Signal::X => self.params.x_resolution_m,
+            Signal::Theta if self.params.theta_counts_per_rev > 0 => {
+                2.0 * std::f64::consts::PI / self.params.theta_counts_per_rev as f64
+            }
+            Signal::Theta => 0.0,
+        }
     }
 
     pub fn len(&self) -> usize {

@@ -62,6 +62,12 @@ fn sum_sq(r: &[f64]) -> f64 {
     }
 }
 
+/// Starts the descent tries besides the scan's best: the next-best local minima of
+/// the first scanned parameter's profile. A whole-run replay of an oscillating rod
+/// makes anything that moves its frequency a many-valleyed cost; descending from
+/// the two deepest valleys of the scan finds the right one far more often.
+pub const EXTRA_STARTS: usize = 1;
+
 /// Minimise `sum residuals(values)^2` over the box of `params`, starting at `start`.
 pub fn fit(
     params: &[Param],
@@ -69,42 +75,97 @@ pub fn fit(
     budget: Budget,
     residuals: &(dyn Fn(&[f64]) -> Vec<f64> + Sync),
 ) -> FitResult {
-    let n = params.len();
     let mut evals = 0;
     let mut eval = |z: &[f64]| {
         evals += 1;
         let v: Vec<f64> = params.iter().zip(z).map(|(p, &z)| from_z(p, z)).collect();
         residuals(&v)
     };
-    let mut z: Vec<f64> = params.iter().zip(start).map(|(p, &v)| to_z(p, v)).collect();
-    let mut r = eval(&z);
-    let mut cost = sum_sq(&r);
-
-    if budget.scan {
-        for (i, p) in params.iter().enumerate() {
-            if p.scan < 2 {
-                continue;
-            }
-            let mut best = (cost, z[i], r.clone());
-            for j in 0..p.scan {
-                let zi = (j as f64 + 0.5) / p.scan as f64;
-                let mut zz = z.clone();
-                zz[i] = zi;
-                let rr = eval(&zz);
-                let c = sum_sq(&rr);
-                if c < best.0 {
-                    best = (c, zi, rr);
-                }
-            }
-            cost = best.0;
-            z[i] = best.1;
-            r = best.2;
+    let z0: Vec<f64> = params.iter().zip(start).map(|(p, &v)| to_z(p, v)).collect();
+    let starts = if budget.scan {
+        scan(params, z0, &mut eval)
+    } else {
+        let r = eval(&z0);
+        vec![(sum_sq(&r), z0, r)]
+    };
+    let mut best: Option<(f64, Vec<f64>)> = None;
+    for (cost, z, r) in starts {
+        let (c, z) = descend(z, r, cost, budget.max_iterations, &mut eval);
+        if best.as_ref().is_none_or(|(bc, _)| c < *bc) {
+            best = Some((c, z));
         }
     }
+    let (cost, z) = best.unwrap_or((f64::INFINITY, vec![0.5; params.len()]));
+    FitResult {
+        values: params.iter().zip(&z).map(|(p, &z)| from_z(p, z)).collect(),
+        cost,
+        evaluations: evals,
+    }
+}
 
+type Point = (f64, Vec<f64>, Vec<f64>);
+
+/// Coarse scans, one parameter after another (each at the best value of the ones
+/// before), from `z`: the best point first, then up to [`EXTRA_STARTS`] other local
+/// minima of the first scanned parameter's profile.
+fn scan(params: &[Param], mut z: Vec<f64>, eval: &mut dyn FnMut(&[f64]) -> Vec<f64>) -> Vec<Point> {
+    let r = eval(&z);
+    let mut cost = sum_sq(&r);
+    let mut best_r = r;
+    let mut others: Vec<Point> = Vec::new();
+    let mut first = true;
+    for (i, p) in params.iter().enumerate() {
+        if p.scan < 2 {
+            continue;
+        }
+        let profile: Vec<Point> = (0..p.scan)
+            .map(|j| {
+                let mut zz = z.clone();
+                zz[i] = (j as f64 + 0.5) / p.scan as f64;
+                let rr = eval(&zz);
+                (sum_sq(&rr), zz, rr)
+            })
+            .collect();
+        let Some(k) = (0..profile.len()).min_by(|&a, &b| profile[a].0.total_cmp(&profile[b].0))
+        else {
+            continue;
+        };
+        if first {
+            first = false;
+            let mut minima: Vec<&Point> = (0..profile.len())
+                .filter(|&j| j != k)
+                .filter(|&j| {
+                    let c = profile[j].0;
+                    (j == 0 || profile[j - 1].0 > c) && profile.get(j + 1).is_none_or(|q| q.0 > c)
+                })
+                .map(|j| &profile[j])
+                .collect();
+            minima.sort_by(|a, b| a.0.total_cmp(&b.0));
+            others = minima.into_iter().take(EXTRA_STARTS).cloned().collect();
+        }
+        if profile[k].0 < cost {
+            cost = profile[k].0;
+            z = profile[k].1.clone();
+            best_r = profile[k].2.clone();
+        }
+    }
+    let mut out = vec![(cost, z, best_r)];
+    out.extend(others);
+    out
+}
+
+/// Levenberg-Marquardt from `z` (residuals `r`, cost `cost`) inside the unit box.
+fn descend(
+    mut z: Vec<f64>,
+    mut r: Vec<f64>,
+    mut cost: f64,
+    max_iterations: usize,
+    eval: &mut dyn FnMut(&[f64]) -> Vec<f64>,
+) -> (f64, Vec<f64>) {
+    let n = z.len();
     let mut lambda = 1e-2;
     let h = 1e-3;
-    for _ in 0..budget.max_iterations {
+    for _ in 0..max_iterations {
         if !cost.is_finite() {
             break;
         }
@@ -155,11 +216,7 @@ pub fn fit(
             break;
         }
     }
-    FitResult {
-        values: params.iter().zip(&z).map(|(p, &z)| from_z(p, z)).collect(),
-        cost,
-        evaluations: evals,
-    }
+    (cost, z)
 }
 
 #[cfg(test)]

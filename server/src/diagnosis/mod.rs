@@ -71,8 +71,14 @@ impl Default for Options {
 /// Cauchy scale (noise floors) of the robust loss used with multiple shooting.
 pub const ROBUST_SCALE: f64 = 3.0;
 
-/// A nominal error below this many noise floors (combined held-out RMS) is noise.
+/// A nominal error above this many noise floors (combined held-out RMS) is a
+/// mismatch, explained or not.
 pub const SIGNIFICANCE: f64 = 4.0;
+
+/// A nominal error above this many noise floors is a mismatch when an effect
+/// explains it on the held-out part (the floor is an estimate: a perfect model's
+/// replay scores about 1-2.5 of them).
+pub const EXPLAINABLE: f64 = 1.2;
 
 /// Signals over the whole run, for the figure.
 #[derive(Debug, Clone)]
@@ -122,7 +128,15 @@ pub fn diagnose(
     let nominal_full = predict(&data, &nominal, method, 0..n, ropts);
     let mut windows = locate::windows(&data, &nominal_full, &floor_values, 8);
     let sel = select::search(&prob, &cands, opts.max_effects, progress);
-    let significant = sel.nominal.score > opts.significance;
+    // Significant: the nominal model misses by more than the noise allows, or it
+    // misses by less but an effect fitted on the training part removes a
+    // significant share of the error on the held-out part, which noise cannot do.
+    let explains = sel
+        .steps
+        .first()
+        .is_some_and(|s| s.model.score < s.score_before)
+        && sel.nominal.score > EXPLAINABLE;
+    let significant = sel.nominal.score > opts.significance || explains;
     let verdict = if !significant {
         Verdict::NoSignificantMismatch
     } else if sel.steps.is_empty() {

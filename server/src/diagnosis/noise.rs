@@ -119,7 +119,7 @@ pub fn floors(data: &Data, nominal: &Model, method: Method, opts: Opts) -> Vec<(
         .into_iter()
         .map(|s| {
             let y = data.signal(s);
-            let step = quantisation_step(y);
+            let step = data.encoder_step(s);
             let measurement = ((step * step) / 12.0 + white_noise(y).powi(2)).sqrt();
             let replay = if a.finite && b.finite {
                 let d: f64 = a

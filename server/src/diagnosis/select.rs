@@ -17,10 +17,10 @@ use std::ops::Range;
 pub const PARAMETER_PENALTY: f64 = 0.03;
 /// Fractional drop of the held-out score an added effect must bring.
 pub const SIGNIFICANT_DROP: f64 = 0.25;
-/// Later rounds refit at least this many of the best single candidates.
-pub const PROMISING_MIN: usize = 5;
 /// Candidates within this fraction of the best penalised score are look-alikes.
 pub const LOOK_ALIKE: f64 = 0.10;
+/// Candidates within this fraction of the best are a tie the prior breaks.
+pub const TIE: f64 = 0.02;
 
 /// The fitting problem: data, nominal model, replay method, floors and the split.
 pub struct Problem<'a> {
@@ -278,14 +278,12 @@ pub fn search(
     let mut singles = Vec::new();
     let mut current = nominal.clone();
     let mut excluded: Vec<usize> = Vec::new();
-    let mut promising: Vec<usize> = Vec::new();
     let total = cands.len() * max_effects.max(1);
     let done = std::sync::atomic::AtomicUsize::new(0);
     for round in 0..max_effects {
         let base = current.terms.clone();
         let todo: Vec<usize> = (0..cands.len())
             .filter(|i| !excluded.contains(i) && !base.iter().any(|t| t.candidate == *i))
-            .filter(|i| round == 0 || promising.contains(i))
             .collect();
         if todo.is_empty() {
             break;
@@ -303,15 +301,10 @@ pub fn search(
         fits.sort_by(|a, b| a.penalised(cands).total_cmp(&b.penalised(cands)));
         if round == 0 {
             singles = fits.clone();
-            // Later rounds refit only the candidates that explained something alone
-            // (at least the best few): an effect that moves nothing by itself seldom
-            // matters beside another, and each refit costs dozens of replays.
-            promising = fits
-                .iter()
-                .enumerate()
-                .filter(|(k, f)| *k < PROMISING_MIN || f.score < 0.97 * current.score)
-                .filter_map(|(_, f)| f.terms.last().map(|t| t.candidate))
-                .collect();
+            // Later rounds refit every candidate, not only those that explained
+            // something alone: one effect can hide another (a whole-run replay
+            // of a rod with air drag drifts in phase, and an encoder offset
+            // fitted alone then looks useless).
         }
         let Some(best) = fits.first().cloned() else {
             break;
@@ -328,13 +321,20 @@ pub fn search(
             .filter(|f| f.penalised(cands) <= limit)
             .cloned()
             .collect();
-        // The data cannot choose among them: the prior does (the smaller deviation
-        // from the nominal rig, in typical magnitudes, first).
-        group.sort_by(|a, b| {
-            let pa = last_implausibility(cands, a);
-            let pb = last_implausibility(cands, b);
-            pa.total_cmp(&pb)
-        });
+        // The held-out data ranks them (fits is sorted); only where it cannot choose
+        // at all (within TIE of the best) does the prior, the smaller deviation from
+        // the nominal rig in typical magnitudes.
+        let tie = best.penalised(cands) * (1.0 + TIE);
+        if let Some(k) = (0..group.len())
+            .filter(|&k| group[k].penalised(cands) <= tie)
+            .min_by(|&a, &b| {
+                last_implausibility(cands, &group[a])
+                    .total_cmp(&last_implausibility(cands, &group[b]))
+            })
+        {
+            let g = group.remove(k);
+            group.insert(0, g);
+        }
         // Look-alikes by physics (candidates::structural_look_alike) join the group
         // when they explain much on their own, whatever their margin.
         let first = group[0].terms.last().map(|t| cands[t.candidate].effect);
