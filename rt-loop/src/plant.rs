@@ -167,32 +167,55 @@ impl Plant {
         f + e.force_offset_n
     }
 
-    /// The command in force at time `t`, through the transport delay.
+    /// The mean over `[t0, t1]` of the command through the transport delay: the
+    /// zero-order-hold history shifted by the delay, integrated exactly. A substep's
+    /// stages all use this mean, so that the force's impulse, and every replay of
+    /// it, varies continuously with the delay; sampling the shifted step at the
+    /// stages would move it only when the switch crosses a stage, and the fit of a
+    /// delay would see no gradient.
     #[inline]
-    fn delayed_command(&self, t: f64, u_now: f64) -> f64 {
-        if self.effects.actuator_delay_s <= 0.0 {
+    fn delayed_mean(&self, t0: f64, t1: f64, u_now: f64) -> f64 {
+        let d = self.effects.actuator_delay_s;
+        if d <= 0.0 {
             return u_now;
         }
-        let tq = t - self.effects.actuator_delay_s;
+        let (a, b) = (t0 - d, t1 - d);
         let cap = self.delay_buf.len();
-        // Newest first: the first entry that started at or before tq holds.
+        if b - a < 1e-12 {
+            // A point: the newest command that started by then.
+            for i in 0..self.delay_len {
+                let (start, f) = self.delay_buf[(self.delay_head + cap - 1 - i) % cap];
+                if start <= a + 1e-12 {
+                    return f;
+                }
+            }
+            return 0.0;
+        }
+        let mut end = f64::INFINITY;
+        let mut sum = 0.0;
+        // Newest first: entry i holds from its start to the start of the one after.
         for i in 0..self.delay_len {
             let idx = (self.delay_head + cap - 1 - i) % cap;
             let (start, f) = self.delay_buf[idx];
-            if start <= tq + 1e-12 {
-                return f;
+            let overlap = end.min(b) - start.max(a);
+            if overlap > 0.0 {
+                sum += f * overlap;
             }
+            if start <= a {
+                break;
+            }
+            end = start;
         }
-        0.0
+        // Before the oldest command the force was zero.
+        sum / (b - a).max(1e-300)
     }
 
     /// Time derivative of the state under command `u_cmd(t)` (N).
     #[inline]
-    fn deriv(&self, t: f64, s: &State, u_now: f64) -> State {
+    fn deriv(&self, s: &State, cmd: f64) -> State {
         let p = &self.params;
         let e = &self.effects;
         let m = &self.masses;
-        let cmd = self.delayed_command(t, u_now);
         let mut d = [0.0; N];
         let f_cmd = if e.actuator_lag_s > 0.0 {
             d[FL] = (cmd - s[FL]) / e.actuator_lag_s;
@@ -271,10 +294,11 @@ impl Plant {
     fn rk4(&mut self, u: f64, h: f64) {
         let s0 = self.state;
         let t = self.t;
-        let k1 = self.deriv(t, &s0, u);
-        let k2 = self.deriv(t + 0.5 * h, &axpy(&s0, 0.5 * h, &k1), u);
-        let k3 = self.deriv(t + 0.5 * h, &axpy(&s0, 0.5 * h, &k2), u);
-        let k4 = self.deriv(t + h, &axpy(&s0, h, &k3), u);
+        let cmd = self.delayed_mean(t, t + h, u);
+        let k1 = self.deriv(&s0, cmd);
+        let k2 = self.deriv(&axpy(&s0, 0.5 * h, &k1), cmd);
+        let k3 = self.deriv(&axpy(&s0, 0.5 * h, &k2), cmd);
+        let k4 = self.deriv(&axpy(&s0, h, &k3), cmd);
         for i in 0..N {
             self.state[i] = s0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         }
@@ -359,7 +383,7 @@ impl Plant {
     /// The state derivative at the current state for a held command: used by the
     /// linearisation check (numerical Jacobian) and the diagnosis.
     pub fn derivative(&self, s: &State, u: f64) -> State {
-        self.deriv(self.t, s, u)
+        self.deriv(s, self.delayed_mean(self.t, self.t, u))
     }
 }
 
@@ -443,5 +467,37 @@ mod tests {
         }
         assert!((plant.state[X] - 0.15).abs() < 1e-12);
         assert!(plant.stop_hits.count >= 1);
+    }
+
+    /// Cart position (m) after a force pulse of 10 periods through `delay_s`.
+    fn pulse_through_delay(delay_s: f64) -> f64 {
+        let effects = Effects {
+            actuator_delay_s: delay_s,
+            ..Effects::default()
+        };
+        let mut plant = Plant::new(frictionless(), effects, 0.0, 0.0);
+        let dt = plant.params.dt();
+        for k in 0..40 {
+            plant.step(if k < 10 { 5.0 } else { 0.0 }, dt);
+        }
+        plant.state[X]
+    }
+
+    #[test]
+    fn a_transport_delay_acts_continuously_in_its_length() {
+        // Delays a tenth of a substep apart: each moves the cart less than the one
+        // before, by about the same amount (the fit of a delay needs a gradient).
+        let xs: Vec<f64> = (0..12)
+            .map(|i| pulse_through_delay(1.0e-3 + i as f64 * 25e-6))
+            .collect();
+        let steps: Vec<f64> = xs.windows(2).map(|w| w[0] - w[1]).collect();
+        assert!(steps.iter().all(|&d| d > 0.0), "{xs:?}");
+        let (lo, hi) = steps
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), &d| (a.min(d), b.max(d)));
+        assert!(hi < 1.5 * lo, "{steps:?}");
+        // And a delay of whole periods is the same pulse later: same impulse.
+        let late = pulse_through_delay(2.0 * frictionless().dt());
+        assert!(late > 0.0 && late < pulse_through_delay(0.0));
     }
 }

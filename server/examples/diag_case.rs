@@ -26,12 +26,7 @@ fn main() {
         let _ = std::fs::write(format!("{dir}/case.csv"), case.recording.csv_string());
         let _ = std::fs::write(format!("{dir}/case.json"), case.recording.sidecar_json());
     }
-    let out = match diagnose(
-        &case.recording,
-        &RigParams::default(),
-        &Options::default(),
-        &|_, _| {},
-    ) {
+    let out = match diagnose(&case.recording, &RigParams::default(), &opts(), &|_, _| {}) {
         Ok(o) => o,
         Err(e) => {
             eprintln!("{e}");
@@ -39,6 +34,7 @@ fn main() {
         }
     };
     println!("method: {:?}", out.method);
+    truth_score(&case);
     for (s, f) in &out.floors {
         println!("floor {}: {:?} total {:.3e}", s.name(), f, f.total());
     }
@@ -53,16 +49,16 @@ fn main() {
 
 /// One line per generated case: truth, nominal score, the best three singles.
 fn batch(n: u64) {
-    for kind in Kind::ALL {
+    let kinds: Vec<Kind> = match std::env::var("DIAG_KINDS").as_deref() {
+        Ok("rod") => vec![Kind::Gantry, Kind::Inverted],
+        _ => Kind::ALL.to_vec(),
+    };
+    for kind in kinds {
         for effects in 0..=2 {
             for seed in 0..n {
                 let case = generate(1000 + seed, kind, effects);
-                let Ok(out) = diagnose(
-                    &case.recording,
-                    &RigParams::default(),
-                    &Options::default(),
-                    &|_, _| {},
-                ) else {
+                let Ok(out) = diagnose(&case.recording, &RigParams::default(), &opts(), &|_, _| {})
+                else {
                     continue;
                 };
                 let truth: Vec<&str> = case.effects.iter().map(|e| e.effect.as_str()).collect();
@@ -86,4 +82,35 @@ fn batch(n: u64) {
             }
         }
     }
+}
+
+fn opts() -> Options {
+    let mut o = Options::default();
+    if let Some(h) = std::env::var("DIAG_HORIZON")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        o.shooting_horizon_s = h;
+    }
+    o
+}
+
+/// The held-out score and training cost of the true model (what a perfect fit reaches).
+fn truth_score(case: &server::diagnosis::generator::Case) {
+    use server::diagnosis::data::Data;
+    use server::diagnosis::replay::Model;
+    use server::diagnosis::Setup;
+    let Ok(data) = Data::new(&case.recording, &RigParams::default()) else {
+        return;
+    };
+    let setup = Setup::new(&data, &opts());
+    let prob = setup.problem(&data);
+    let model = Model {
+        params: data.params.clone(),
+        effects: rt_loop::effects::Effects::from_named(&case.effects).unwrap_or_default(),
+    };
+    let (_, held) = prob.held_out(&model);
+    let cost: f64 = prob.residuals(&model).iter().map(|v| v * v).sum();
+    let ncost: f64 = prob.residuals(&prob.nominal).iter().map(|v| v * v).sum();
+    println!("truth: held-out {held:.3}, train cost {cost:.1} (nominal {ncost:.1})");
 }

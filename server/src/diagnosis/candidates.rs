@@ -350,7 +350,7 @@ pub fn vocabulary(data: &Data) -> Vec<Candidate> {
                 0.0,
                 1.0,
                 Linear,
-                0,
+                5,
                 "extra Coulomb friction (N) over the spot",
             ),
         ],

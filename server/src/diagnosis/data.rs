@@ -52,6 +52,8 @@ pub struct Data {
     /// Standard error of the local fit's velocity (m/s, rad/s) for white noise of
     /// the encoders' quantisation.
     pub velocity_sigma: [f64; 2],
+    /// Standard deviation of a position reading's quantisation (m, rad).
+    pub position_sigma: [f64; 2],
 }
 
 /// Half width (s) of the local cubic fit that estimates the state at a sample.
@@ -130,16 +132,19 @@ impl Data {
             has_angle: has_rod && spread > 0.0,
             state_half,
             velocity_sigma: [0.0; 2],
+            position_sigma: [0.0; 2],
         }
         .with_velocity_sigma())
     }
 
     fn with_velocity_sigma(mut self) -> Self {
         let k = cubic_slope_sigma(self.state_half, self.dt) / 12f64.sqrt();
-        self.velocity_sigma = [
-            k * self.encoder_step(Signal::X),
-            k * self.encoder_step(Signal::Theta),
+        let q = [
+            self.encoder_step(Signal::X),
+            self.encoder_step(Signal::Theta),
         ];
+        self.velocity_sigma = [k * q[0], k * q[1]];
+        self.position_sigma = [q[0] / 12f64.sqrt(), q[1] / 12f64.sqrt()];
         self
     }
 

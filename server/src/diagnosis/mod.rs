@@ -136,7 +136,9 @@ pub fn diagnose(
         .first()
         .is_some_and(|s| s.model.score < s.score_before)
         && sel.nominal.score > EXPLAINABLE;
-    let significant = sel.nominal.score > opts.significance || explains;
+    let verdict_floors = noise::verdict_floors(&data, &nominal, method, ropts);
+    let beyond_noise = prob.score_with(&sel.nominal.held, &verdict_floors) > opts.significance;
+    let significant = beyond_noise || explains;
     let verdict = if !significant {
         Verdict::NoSignificantMismatch
     } else if sel.steps.is_empty() {

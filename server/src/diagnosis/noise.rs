@@ -98,9 +98,8 @@ pub fn rms_error(data: &Data, p: &Prediction, s: Signal) -> f64 {
 }
 
 /// The noise floor of each compared signal, given the replay method and nominal model.
+/// These floors weigh the signals in the fits and the held-out scores.
 pub fn floors(data: &Data, nominal: &Model, method: Method, opts: Opts) -> Vec<(Signal, Floor)> {
-    let n = data.len();
-    let a = predict(data, nominal, method, 0..n, opts);
     // Whole runs: the encoders' grid moved by half a count. Short predictions: their
     // starting velocities moved by one standard error of their estimate.
     let probe = match method {
@@ -114,6 +113,42 @@ pub fn floors(data: &Data, nominal: &Model, method: Method, opts: Opts) -> Vec<(
             ..opts
         },
     };
+    probed(data, nominal, method, opts, probe)
+}
+
+/// The floors the verdict compares the nominal model's error with: for short
+/// predictions, their starting positions as well as their velocities moved by one
+/// standard error. Where the cart sticks and slips, where it starts within its
+/// count decides when it breaks away, and a perfect model misses by that much; the
+/// fits keep the gentler floors of [`floors`], whose weighting finds effects better.
+pub fn verdict_floors(
+    data: &Data,
+    nominal: &Model,
+    method: Method,
+    opts: Opts,
+) -> Vec<(Signal, Floor)> {
+    match method {
+        Method::Shooting { .. } => {
+            let probe = Opts {
+                state_perturbation: 1.0,
+                position_perturbation: 1.0,
+                ..opts
+            };
+            probed(data, nominal, method, opts, probe)
+        }
+        _ => floors(data, nominal, method, opts),
+    }
+}
+
+fn probed(
+    data: &Data,
+    nominal: &Model,
+    method: Method,
+    opts: Opts,
+    probe: Opts,
+) -> Vec<(Signal, Floor)> {
+    let n = data.len();
+    let a = predict(data, nominal, method, 0..n, opts);
     let b = predict(data, nominal, method, 0..n, probe);
     data.signals()
         .into_iter()

@@ -83,6 +83,9 @@ pub struct Opts {
     /// of their estimate, the sign alternating from segment to segment (the other
     /// noise-floor probe).
     pub state_perturbation: f64,
+    /// Starting positions of shooting segments moved by this many standard
+    /// deviations of their quantisation, the sign as for the velocities.
+    pub position_perturbation: f64,
     /// A whole run's initial position and angle moved by this many standard
     /// deviations of their quantisation (the first sample is only known to a count).
     pub initial_shift: f64,
@@ -94,6 +97,7 @@ impl Default for Opts {
             substeps: 4,
             quant_shift: 0.0,
             state_perturbation: 0.0,
+            position_perturbation: 0.0,
             initial_shift: 0.0,
         }
     }
@@ -202,6 +206,10 @@ fn run(
         };
         let dp = o.state_perturbation * sign;
         let xd = xd + dp * data.velocity_sigma[0];
+        // The positions too are only known to their quantisation (the stricter
+        // probe of the verdict's floor).
+        let dq = o.position_perturbation * sign;
+        let x = x + dq * data.position_sigma[0];
         let s = &mut plant.state;
         s[X] = x;
         s[XM] = x;
@@ -209,7 +217,7 @@ fn run(
         s[XMD] = xd;
         if has_rod {
             let (th, thd) = data.local_state(&data.theta, from);
-            s[TH] = th - offset;
+            s[TH] = th - offset - dq * data.position_sigma[1];
             s[THD] = thd - dp * data.velocity_sigma[1];
         }
         let hist = ((e.actuator_delay_s + 8.0 * e.actuator_lag_s) / dt).ceil() as usize + 2;

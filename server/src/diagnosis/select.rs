@@ -146,6 +146,26 @@ impl Problem<'_> {
         (ss / held.len().max(1) as f64).sqrt()
     }
 
+    /// The combined score of held-out errors against other floors.
+    pub fn score_with(
+        &self,
+        held: &[(Signal, f64)],
+        floors: &[(Signal, super::noise::Floor)],
+    ) -> f64 {
+        let ss: f64 = held
+            .iter()
+            .map(|(s, e)| {
+                let f = floors
+                    .iter()
+                    .find(|(fs, _)| fs == s)
+                    .map(|(_, f)| f.total())
+                    .unwrap_or(1e-12);
+                (e / f).powi(2)
+            })
+            .sum();
+        (ss / held.len().max(1) as f64).sqrt()
+    }
+
     /// The nominal model, evaluated.
     pub fn evaluate_nominal(&self) -> Evaluated {
         let (held, score) = self.held_out(&self.nominal);
