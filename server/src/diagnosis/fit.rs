@@ -68,6 +68,9 @@ fn sum_sq(r: &[f64]) -> f64 {
 /// the two deepest valleys of the scan finds the right one far more often.
 pub const EXTRA_STARTS: usize = 1;
 
+/// Finite-difference step of the Jacobian, in units of a parameter's range.
+pub const FD_STEP: f64 = 1e-2;
+
 /// Minimise `sum residuals(values)^2` over the box of `params`, starting at `start`.
 pub fn fit(
     params: &[Param],
@@ -164,7 +167,11 @@ fn descend(
 ) -> (f64, Vec<f64>) {
     let n = z.len();
     let mut lambda = 1e-2;
-    let h = 1e-3;
+    // A secant over a hundredth of the range, not a tangent: a closed loop replayed
+    // through quantising encoders is a rough function of its parameters at small
+    // scale (a tiny change flips a count somewhere), and a tangent there sees
+    // only the roughness, so the steps shrink to nothing.
+    let h = FD_STEP;
     for _ in 0..max_iterations {
         if !cost.is_finite() {
             break;
