@@ -7,7 +7,7 @@ use utoipa::OpenApi;
 #[openapi(
     info(
         title = "cart-pendulum remote lab",
-        description = "Accounts, courses, rigs, rig time, jobs, recordings and live streams. Prose: docs/api.md."
+        description = "Accounts, courses, rigs, rig time, jobs, recordings and live streams, assignments and grades, the mismatch diagnosis. Prose: docs/api.md, docs/grading.md."
     ),
     paths(
         crate::auth::login,
@@ -34,6 +34,19 @@ use utoipa::OpenApi;
         crate::jobs::cancel,
         crate::jobs::recording_csv,
         crate::jobs::recording_json,
+        crate::diagnosis::api::diagnose_job,
+        crate::grading::api::create,
+        crate::grading::api::list,
+        crate::grading::api::get_one,
+        crate::grading::api::update,
+        crate::grading::api::set_policy,
+        crate::grading::api::regrade,
+        crate::grading::api::submit,
+        crate::grading::api::list_attempts,
+        crate::grading::api::gradebook_json,
+        crate::grading::api::gradebook_csv,
+        crate::grading::api::student_grades,
+        crate::grading::api::student_grades_csv,
     )
 )]
 pub struct ApiDoc;

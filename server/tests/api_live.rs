@@ -149,9 +149,24 @@ async fn the_openapi_document_lists_the_endpoints() {
         "/api/login",
         "/api/rigs/{name}/slots",
         "/api/courses/{id}/roster",
+        "/api/jobs/{id}/diagnose",
+        "/api/courses/{id}/assignments",
+        "/api/assignments/{id}",
+        "/api/assignments/{id}/attempts",
+        "/api/assignments/{id}/regrade",
+        "/api/assignments/{id}/gradebook",
+        "/api/assignments/{id}/gradebook.csv",
+        "/api/students/{name}/grades",
+        "/api/students/{name}/grades.csv",
     ] {
         assert!(paths.contains_key(p), "{p} missing");
     }
+    // Each method of a path with several is listed.
+    let a = &paths["/api/assignments/{id}"];
+    for m in ["get", "put", "patch"] {
+        assert!(a.get(m).is_some(), "/api/assignments/{{id}} {m} missing");
+    }
+    assert!(paths["/api/jobs/{id}/diagnose"].get("post").is_some());
     // Unknown API paths answer JSON 404, the rest the web UI.
     let (st, e) = Api::anonymous(&s).get("/api/nope").await;
     assert_eq!(

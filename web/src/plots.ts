@@ -209,12 +209,20 @@ export class PlotGroup {
  * [t, y1, y2, ...]; all series share t (the simulated run is resampled onto
  * the recording's time base by the caller).
  */
+export interface PlotExtras {
+  /** More uPlot plugins (e.g. shading drawn under the series). */
+  plugins?: uPlot.Plugin[];
+  /** The y range instead of "just around the data". */
+  yRange?: uPlot.Range.Function;
+}
+
 export function interactivePlot(
   title: string,
   defs: SeriesDef[],
   data: (number | null)[][],
   height = 220,
   group?: PlotGroup,
+  extras: PlotExtras = {},
 ): { el: HTMLElement; plot: () => uPlot | null } {
   const host = h("div", { class: "plot-host" });
   let plot: uPlot | null = null;
@@ -277,10 +285,10 @@ export function interactivePlot(
         width: widthOf(fig),
         height,
         series: makeSeries(defs),
-        scales: { x: { time: false }, y: { range: padRange } },
+        scales: { x: { time: false }, y: { range: extras.yRange ?? padRange } },
         axes: [{ label: "t (s)" }, { size: 60 }],
         cursor: { drag: { x: true, y: false, setScale: true }, sync: group ? { key: group.key } : undefined },
-        plugins: [wheelPanPlugin()],
+        plugins: [wheelPanPlugin(), ...(extras.plugins ?? [])],
         hooks: {
           // The visible time range, for tests and for a screen reader's summary.
           setScale: [

@@ -11,6 +11,7 @@ pub mod identify;
 pub mod rig_emulator;
 pub mod rt_bench;
 pub mod serve;
+pub mod sim_effect;
 pub mod simulate;
 pub mod user;
 

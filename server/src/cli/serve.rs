@@ -1,8 +1,10 @@
-//! `cartpole-lab serve [--db FILE] [--bind 127.0.0.1:8080] [--rig-serial NAME=/dev/ttyX]...`:
-//! the lab server. Creates the database file if needed, marks the runs a previous
-//! process left unfinished as `interrupted`, starts the rigs (by default one
-//! simulated rig, `sim-1`) and serves the API and the web UI.
+//! `cartpole-lab serve [--db FILE] [--bind 127.0.0.1:8080] [--rig-serial NAME=/dev/ttyX]...
+//! [--sim-effect [RIG/]NAME:PARAM=VALUE,...]...`: the lab server. Creates the database
+//! file if needed, marks the runs a previous process left unfinished as `interrupted`,
+//! starts the rigs (by default one simulated rig, `sim-1`, its plant the declared model
+//! plus any `--sim-effect`) and serves the API and the web UI.
 
+use super::sim_effect::{per_rig, SimEffect};
 use crate::rigs::driver::{EmulatedRig, RigDriver};
 use crate::rigs::rt_rig::RtRig;
 use crate::rigs::{RigSpec, Rigs};
@@ -32,6 +34,14 @@ pub struct Args {
     /// Number of simulated rigs (`sim-1`, `sim-2`, ...).
     #[arg(long, default_value_t = 1)]
     pub sim_rigs: usize,
+    /// Physics the simulated rigs have but their declared model (--rig-params, used
+    /// by the precheck and the diagnosis) leaves out, to teach the mismatch
+    /// diagnosis: `[RIG/]NAME:PARAM=VALUE[,PARAM=VALUE]` with the effect names and
+    /// parameters of recording-format.md, e.g. `actuator_lag:tau_s=0.02` (every
+    /// simulated rig) or `sim-2/force_gain_error:gain=0.8` (that rig only).
+    /// Repeatable.
+    #[arg(long = "sim-effect", value_name = "[RIG/]NAME:PARAM=VALUE,...")]
+    pub sim_effect: Vec<SimEffect>,
     /// The web UI's built files.
     #[arg(long, default_value = "web/dist")]
     pub web_dir: PathBuf,
@@ -56,9 +66,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// A simulated rig: the rt-loop's 2 kHz loop on the simulated DAQ, or the emulated
 /// rig if the loop cannot start here.
-fn sim_driver(name: &str, params: &RigParams) -> Box<dyn RigDriver> {
+/// `effects` is the concealed physics of its plant (`--sim-effect`).
+fn sim_driver(name: &str, params: &RigParams, effects: Effects) -> Box<dyn RigDriver> {
     match RtRig::spawn(
-        Box::new(SimDaq::new(params.clone(), Effects::default())),
+        Box::new(SimDaq::new(params.clone(), effects)),
         params.clone(),
     ) {
         Ok(r) => Box::new(r),
@@ -92,19 +103,20 @@ fn serial_driver(name: &str, device: &str, params: &RigParams) -> Option<Box<dyn
 
 fn rig_specs(args: &Args, params: &RigParams) -> anyhow::Result<Vec<RigSpec>> {
     let params_file = args.rig_params.as_ref().map(|p| p.display().to_string());
-    let mut specs: Vec<RigSpec> = (1..=args.sim_rigs)
-        .map(|i| {
-            let name = format!("sim-{i}");
-            RigSpec {
-                driver: Some(sim_driver(&name, params)),
-                name,
-                backend: "simulated",
-                device: None,
-                params_file: params_file.clone(),
-                params: params.clone(),
-            }
-        })
-        .collect();
+    let names: Vec<String> = (1..=args.sim_rigs).map(|i| format!("sim-{i}")).collect();
+    let effects =
+        per_rig(&args.sim_effect, &names).map_err(|e| anyhow::anyhow!("--sim-effect: {e}"))?;
+    let mut specs = Vec::new();
+    for (name, effects) in names.into_iter().zip(effects) {
+        specs.push(RigSpec {
+            driver: Some(sim_driver(&name, params, effects)),
+            name,
+            backend: "simulated",
+            device: None,
+            params_file: params_file.clone(),
+            params: params.clone(),
+        });
+    }
     for s in &args.rig_serial {
         let (name, dev) = s
             .split_once('=')

@@ -132,7 +132,8 @@ async fn assignment_view(st: &AppState, a: &gdb::AssignmentRow) -> ApiResult<Val
 /// `POST /api/courses/{id}/assignments` — the course's instructor, admin. Body: the
 /// assignment as JSON, or as TOML with `Content-Type: application/toml`;
 /// `?gradebook=best|last`.
-async fn create(
+#[utoipa::path(post, path = "/api/courses/{id}/assignments", request_body(content = Object, description = "the assignment (JSON, or TOML with Content-Type: application/toml); see docs/grading.md"), params(("gradebook" = Option<String>, Query, description = "best | last")), responses((status = 201, description = "the assignment"), (status = 403), (status = 404), (status = 422)))]
+pub(crate) async fn create(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(course_id): Path<i64>,
@@ -152,7 +153,8 @@ async fn create(
 }
 
 /// `GET /api/courses/{id}/assignments` — members, the instructor, admin.
-async fn list(
+#[utoipa::path(get, path = "/api/courses/{id}/assignments", responses((status = 200, description = "the course's assignments"), (status = 404)))]
+pub(crate) async fn list(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(course_id): Path<i64>,
@@ -166,7 +168,8 @@ async fn list(
 }
 
 /// `GET /api/assignments/{id}`
-async fn get_one(
+#[utoipa::path(get, path = "/api/assignments/{id}", responses((status = 200, description = "the assignment with its versions"), (status = 404)))]
+pub(crate) async fn get_one(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(id): Path<i64>,
@@ -177,7 +180,8 @@ async fn get_one(
 
 /// `PUT /api/assignments/{id}` — a new version (JSON or TOML body). Existing
 /// grades keep their version; `POST .../regrade` grades again with this one.
-async fn update(
+#[utoipa::path(put, path = "/api/assignments/{id}", request_body(content = Object, description = "the new version (JSON or TOML)"), responses((status = 200, description = "the new version"), (status = 403), (status = 404), (status = 422)))]
+pub(crate) async fn update(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(id): Path<i64>,
@@ -205,7 +209,8 @@ struct PolicyBody {
 }
 
 /// `PATCH /api/assignments/{id}` with `{"gradebook": "best" | "last"}`.
-async fn set_policy(
+#[utoipa::path(patch, path = "/api/assignments/{id}", request_body(content = Object, description = "{\"gradebook\": \"best\" | \"last\"}"), responses((status = 200), (status = 403), (status = 404), (status = 422)))]
+pub(crate) async fn set_policy(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(id): Path<i64>,
@@ -227,7 +232,8 @@ async fn set_policy(
 
 /// `POST /api/assignments/{id}/regrade` — grade every finished attempt again with
 /// the current version; earlier grades stay in each attempt's history.
-async fn regrade(
+#[utoipa::path(post, path = "/api/assignments/{id}/regrade", responses((status = 200, description = "the attempts graded again"), (status = 403), (status = 404)))]
+pub(crate) async fn regrade(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(id): Path<i64>,
@@ -260,7 +266,8 @@ struct AttemptBody {
 /// `POST /api/assignments/{id}/attempts` — a student of the course submits a
 /// controller; the job runs the assignment's experiment. Refused (409, with the
 /// field and the reason) after the deadline or when the attempts are used up.
-async fn submit(
+#[utoipa::path(post, path = "/api/assignments/{id}/attempts", request_body(content = Object, description = "{controller} (the assignment sets the experiment)"), responses((status = 201, description = "the attempt and its job"), (status = 404), (status = 409, description = "late or out of attempts"), (status = 422)))]
+pub(crate) async fn submit(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(id): Path<i64>,
@@ -484,7 +491,8 @@ async fn attempt_view(st: &AppState, t: &AttemptRow) -> ApiResult<Value> {
 }
 
 /// `GET /api/assignments/{id}/attempts` — a student sees their own, the instructor all.
-async fn list_attempts(
+#[utoipa::path(get, path = "/api/assignments/{id}/attempts", responses((status = 200, description = "attempts with their grades"), (status = 404)))]
+pub(crate) async fn list_attempts(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(id): Path<i64>,
@@ -520,7 +528,8 @@ async fn gradebook_rows(
 }
 
 /// `GET /api/assignments/{id}/gradebook?gradebook=best|last`
-async fn gradebook_json(
+#[utoipa::path(get, path = "/api/assignments/{id}/gradebook", params(("gradebook" = Option<String>, Query, description = "best | last")), responses((status = 200, description = "ranked rows per student"), (status = 403), (status = 404)))]
+pub(crate) async fn gradebook_json(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(id): Path<i64>,
@@ -534,7 +543,8 @@ async fn gradebook_json(
 }
 
 /// `GET /api/assignments/{id}/gradebook.csv` — the same rows, for an LMS.
-async fn gradebook_csv(
+#[utoipa::path(get, path = "/api/assignments/{id}/gradebook.csv", params(("gradebook" = Option<String>, Query, description = "best | last")), responses((status = 200, content_type = "text/csv"), (status = 403), (status = 404)))]
+pub(crate) async fn gradebook_csv(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(id): Path<i64>,
@@ -582,7 +592,8 @@ async fn student_rows(st: &AppState, user: &CurrentUser, name: &str) -> ApiResul
 }
 
 /// `GET /api/students/{name}/grades` — the student, their instructor, admin.
-async fn student_grades(
+#[utoipa::path(get, path = "/api/students/{name}/grades", responses((status = 200, description = "the student's grades"), (status = 404)))]
+pub(crate) async fn student_grades(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(name): Path<String>,
@@ -592,7 +603,8 @@ async fn student_grades(
 }
 
 /// `GET /api/students/{name}/grades.csv`
-async fn student_grades_csv(
+#[utoipa::path(get, path = "/api/students/{name}/grades.csv", responses((status = 200, content_type = "text/csv"), (status = 404)))]
+pub(crate) async fn student_grades_csv(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(name): Path<String>,

@@ -1,6 +1,7 @@
 // Results of a job: interactive plots of the recording with the virtual
 // model's run of the same job overlaid, the metrics, the grade with its
-// evidence, and the recording as CSV (interchange format).
+// evidence, the recording as CSV (interchange format), and the mismatch
+// diagnosis against the declared model (./diagnosis.ts).
 
 import { api, apiText, list, ownerName, waitFinished, type Grade, type Job } from "../api";
 import { assignmentName, attemptOfJob } from "../assignments-api";
@@ -8,6 +9,7 @@ import { explainStop } from "../explain";
 import type { Ctx } from "../main";
 import { parseCsv, type Columns } from "../recording";
 import { responsePlots } from "../response";
+import { diagnosisSection } from "./diagnosis";
 import { badge, fmt, fmtComplex, fmtTime, h, showError, statusBox, table, fmtValue } from "../ui";
 
 const same = (a: unknown, b: unknown) => JSON.stringify(a) === JSON.stringify(b);
@@ -152,6 +154,8 @@ export async function resultsPage(root: HTMLElement, ctx: Ctx): Promise<void> {
     showError(plotsStatus, e);
     return;
   }
+  // A finished run with a recording can be diagnosed against its declared model.
+  if (!["queued", "running"].includes(job.status)) root.append(diagnosisSection(id, job.target !== "virtual"));
   let overlay: Columns | null = null;
   let note = "This run is itself the virtual model's run.";
   if (job.target !== "virtual") {
