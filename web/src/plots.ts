@@ -11,6 +11,8 @@ export interface SeriesDef {
   unit: string;
   color: string;
   dash?: number[];
+  /** Line width (CSS px), 1.5 by default. */
+  width?: number;
 }
 
 const PALETTE = { x: "#1d4ed8", r: "#c2410c", theta: "#047857", u: "#7c3aed", sim: "#6b7280" };
@@ -26,7 +28,7 @@ function makeSeries(defs: SeriesDef[]): uPlot.Series[] {
     ...defs.map((d) => ({
       label: `${d.label} (${d.unit})`,
       stroke: d.color,
-      width: 1.5,
+      width: d.width ?? 1.5,
       dash: d.dash,
       points: { show: false },
       value: (_u: uPlot, v: number | null) => (v === null || v === undefined ? "—" : v.toFixed(4)),

@@ -133,7 +133,7 @@ async fn assignment_view(st: &AppState, a: &gdb::AssignmentRow) -> ApiResult<Val
 /// assignment as JSON, or as TOML with `Content-Type: application/toml`;
 /// `?gradebook=best|last`.
 #[utoipa::path(post, path = "/api/courses/{id}/assignments", request_body(content = Object, description = "the assignment (JSON, or TOML with Content-Type: application/toml); see docs/grading.md"), params(("gradebook" = Option<String>, Query, description = "best | last")), responses((status = 201, description = "the assignment"), (status = 403), (status = 404), (status = 422)))]
-pub(crate) async fn create(
+async fn create(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(course_id): Path<i64>,
@@ -154,7 +154,7 @@ pub(crate) async fn create(
 
 /// `GET /api/courses/{id}/assignments` — members, the instructor, admin.
 #[utoipa::path(get, path = "/api/courses/{id}/assignments", responses((status = 200, description = "the course's assignments"), (status = 404)))]
-pub(crate) async fn list(
+async fn list(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(course_id): Path<i64>,
@@ -169,7 +169,7 @@ pub(crate) async fn list(
 
 /// `GET /api/assignments/{id}`
 #[utoipa::path(get, path = "/api/assignments/{id}", responses((status = 200, description = "the assignment with its versions"), (status = 404)))]
-pub(crate) async fn get_one(
+async fn get_one(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(id): Path<i64>,
@@ -181,7 +181,7 @@ pub(crate) async fn get_one(
 /// `PUT /api/assignments/{id}` — a new version (JSON or TOML body). Existing
 /// grades keep their version; `POST .../regrade` grades again with this one.
 #[utoipa::path(put, path = "/api/assignments/{id}", request_body(content = Object, description = "the new version (JSON or TOML)"), responses((status = 200, description = "the new version"), (status = 403), (status = 404), (status = 422)))]
-pub(crate) async fn update(
+async fn update(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(id): Path<i64>,
@@ -210,7 +210,7 @@ struct PolicyBody {
 
 /// `PATCH /api/assignments/{id}` with `{"gradebook": "best" | "last"}`.
 #[utoipa::path(patch, path = "/api/assignments/{id}", request_body(content = Object, description = "{\"gradebook\": \"best\" | \"last\"}"), responses((status = 200), (status = 403), (status = 404), (status = 422)))]
-pub(crate) async fn set_policy(
+async fn set_policy(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(id): Path<i64>,
@@ -233,7 +233,7 @@ pub(crate) async fn set_policy(
 /// `POST /api/assignments/{id}/regrade` — grade every finished attempt again with
 /// the current version; earlier grades stay in each attempt's history.
 #[utoipa::path(post, path = "/api/assignments/{id}/regrade", responses((status = 200, description = "the attempts graded again"), (status = 403), (status = 404)))]
-pub(crate) async fn regrade(
+async fn regrade(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(id): Path<i64>,
@@ -267,7 +267,7 @@ struct AttemptBody {
 /// controller; the job runs the assignment's experiment. Refused (409, with the
 /// field and the reason) after the deadline or when the attempts are used up.
 #[utoipa::path(post, path = "/api/assignments/{id}/attempts", request_body(content = Object, description = "{controller} (the assignment sets the experiment)"), responses((status = 201, description = "the attempt and its job"), (status = 404), (status = 409, description = "late or out of attempts"), (status = 422)))]
-pub(crate) async fn submit(
+async fn submit(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(id): Path<i64>,
@@ -492,7 +492,7 @@ async fn attempt_view(st: &AppState, t: &AttemptRow) -> ApiResult<Value> {
 
 /// `GET /api/assignments/{id}/attempts` — a student sees their own, the instructor all.
 #[utoipa::path(get, path = "/api/assignments/{id}/attempts", responses((status = 200, description = "attempts with their grades"), (status = 404)))]
-pub(crate) async fn list_attempts(
+async fn list_attempts(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(id): Path<i64>,
@@ -529,7 +529,7 @@ async fn gradebook_rows(
 
 /// `GET /api/assignments/{id}/gradebook?gradebook=best|last`
 #[utoipa::path(get, path = "/api/assignments/{id}/gradebook", params(("gradebook" = Option<String>, Query, description = "best | last")), responses((status = 200, description = "ranked rows per student"), (status = 403), (status = 404)))]
-pub(crate) async fn gradebook_json(
+async fn gradebook_json(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(id): Path<i64>,
@@ -544,7 +544,7 @@ pub(crate) async fn gradebook_json(
 
 /// `GET /api/assignments/{id}/gradebook.csv` — the same rows, for an LMS.
 #[utoipa::path(get, path = "/api/assignments/{id}/gradebook.csv", params(("gradebook" = Option<String>, Query, description = "best | last")), responses((status = 200, content_type = "text/csv"), (status = 403), (status = 404)))]
-pub(crate) async fn gradebook_csv(
+async fn gradebook_csv(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(id): Path<i64>,
@@ -593,7 +593,7 @@ async fn student_rows(st: &AppState, user: &CurrentUser, name: &str) -> ApiResul
 
 /// `GET /api/students/{name}/grades` — the student, their instructor, admin.
 #[utoipa::path(get, path = "/api/students/{name}/grades", responses((status = 200, description = "the student's grades"), (status = 404)))]
-pub(crate) async fn student_grades(
+async fn student_grades(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(name): Path<String>,
@@ -604,7 +604,7 @@ pub(crate) async fn student_grades(
 
 /// `GET /api/students/{name}/grades.csv`
 #[utoipa::path(get, path = "/api/students/{name}/grades.csv", responses((status = 200, content_type = "text/csv"), (status = 404)))]
-pub(crate) async fn student_grades_csv(
+async fn student_grades_csv(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(name): Path<String>,

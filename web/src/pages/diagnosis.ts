@@ -123,6 +123,12 @@ function scaleOf(signal: string): { k: number; unit: string; label: string } {
   return { k: 1, unit: "", label: signal };
 }
 
+/** Entries with x first, then θ, then any other signal. */
+function bySignal<T>(m: Record<string, T>): [string, T][] {
+  const rank = (k: string) => (k === "x" ? 0 : k === "theta" ? 1 : 2);
+  return Object.entries(m).sort(([a], [b]) => rank(a) - rank(b) || a.localeCompare(b));
+}
+
 // ---- the parts of the answer --------------------------------------------------
 
 function verdictView(d: Diagnosis): HTMLElement {
@@ -142,31 +148,34 @@ function findingsView(d: Diagnosis): HTMLElement {
     String(i + 1),
     h("span", {}, h("strong", { class: "effect" }, x.effect), h("br"), h("small", { class: "hint" }, MEANING[x.effect] ?? "")),
     fmtParams(x.parameters),
-    pct(x.improvement),
+    `−${pct(x.improvement)}`,
     x.evidence,
     x.alternatives?.length || x.separating_experiment
       ? h(
           "div",
           {},
           x.alternatives?.length
-            ? h("ul", { class: "plain" }, ...x.alternatives.map((a) => h("li", {}, h("strong", {}, a.effect), ` (${fmtParams(a.parameters)}): down ${pct(a.improvement)}`)))
+            ? h("ul", { class: "plain" }, ...x.alternatives.map((a) => h("li", {}, h("strong", {}, a.effect), ` (${fmtParams(a.parameters)}): held-out error −${pct(a.improvement)}`)))
             : null,
           x.separating_experiment ? h("p", { class: "hint" }, "To tell them apart: ", x.separating_experiment) : null,
         )
       : "none on this run",
   ]);
   const t = table(
-    ["#", "Effect the model left out", "Fitted parameters", "Held-out error down", "Evidence", "Look-alikes (as good here)"],
+    ["#", "Effect the model left out", "Fitted parameters", "Held-out error", "Evidence", "Look-alikes (as good here)"],
     rows,
     "The findings, ranked: each effect is added to the model in turn and its parameters fitted on the first part of the run",
   );
   t.id = "diagnosis-findings";
+  // Each cell names its column, for the stacked layout of narrow screens (style.css).
+  const heads = Array.from(t.querySelectorAll("th"), (th) => th.textContent ?? "");
+  t.querySelectorAll("tbody tr").forEach((tr) => Array.from(tr.children).forEach((td, i) => ((td as HTMLElement).dataset.label = heads[i])));
   return t;
 }
 
 function fitView(d: Diagnosis): HTMLElement {
   const { before, after, held_out } = d.report.fit;
-  const rows = Object.keys(before).map((s) => {
+  const rows = bySignal(before).map(([s]) => {
     const { k, unit } = scaleOf(s);
     const b = before[s];
     const a = after[s];
@@ -268,12 +277,13 @@ function rangeAround(rec: (number | null)[]): uPlot.Range.Function {
 function chartsView(d: Diagnosis): HTMLElement {
   const wrap = h("div", { class: "plots", id: "diagnosis-charts" });
   const group = new PlotGroup();
-  for (const [s, p] of Object.entries(d.plot.signals)) {
+  for (const [s, p] of bySignal(d.plot.signals)) {
     const { k, unit, label } = scaleOf(s);
     const sc = (v: (number | null)[]) => v.map((x) => (typeof x === "number" && Number.isFinite(x) ? x * k : null));
     const sym = s === "theta" ? "θ" : s;
     const defs: SeriesDef[] = [
-      { label: `${sym} recording`, unit, color: "#111827" },
+      // Wide and pale under the models: where the corrected model matches it, both show.
+      { label: `${sym} recording`, unit, color: "rgba(17, 24, 39, 0.45)", width: 4 },
       { label: `${sym} nominal model`, unit, color: "#dc2626", dash: [5, 3] },
       { label: `${sym} corrected model`, unit, color: "#2563eb" },
     ];
@@ -393,7 +403,7 @@ export function diagnosisSection(jobId: number, onRig: boolean): HTMLElement {
       {},
       onRig
         ? "Compare the rig's run with its virtual run: the run is replayed on the rig's declared model, the windows where they differ are located, and the physics the model leaves out is named and fitted on the first part of the run, then checked on the rest."
-        : "This run is the virtual model's own; its diagnosis should find no significant mismatch. Diagnose a rig's run to compare it with its virtual run.",
+        : "This is a virtual run: diagnosing it checks the model's replay against the model's own run. Diagnose a rig's run to compare the rig with its virtual run.",
     ),
     h(
       "form",
