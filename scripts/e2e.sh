@@ -48,7 +48,10 @@ export INSTRUCTOR_NAME=carol INSTRUCTOR_PASSWORD=carol-e2e-password
 printf '%s' "$INSTRUCTOR_PASSWORD" | "$bin" user add --role instructor --name "$INSTRUCTOR_NAME" --password-stdin --db "$db" >/dev/null
 printf '%s' "$STUDENT_PASSWORD" | "$bin" user add --role student --name "$STUDENT_NAME" --password-stdin --db "$db" >/dev/null
 
-"$bin" serve --db "$db" --bind "127.0.0.1:$port" >"$work/server.log" 2>&1 &
+# Two simulated rigs: sim-1 is its declared model, sim-2's plant conceals an
+# effect its model leaves out (the diagnosis test must find it).
+export SIM_EFFECT_RIG=sim-2 SIM_EFFECT=force_gain_error:gain=0.8
+"$bin" serve --db "$db" --bind "127.0.0.1:$port" --sim-rigs 2 --sim-effect "$SIM_EFFECT_RIG/$SIM_EFFECT" >"$work/server.log" 2>&1 &
 server_pid=$!
 # Wait (at most 30 s) until it answers HTTP.
 for _ in $(seq 1 150); do

@@ -4,8 +4,8 @@
 //
 // A student logs in (by keyboard), designs the paper's inverted LQR, sees the
 // preview (K, eigenvalues, simulated response), submits it, watches the live
-// view move, and opens the results with the virtual run overlaid; an
-// instructor creates a course, a slot and an assignment, and exports the
+// view move, and opens the results with the virtual run overlaid; on a rig
+// whose plant conceals an effect, the diagnosis names it; an instructor creates a course, a slot and an assignment, and exports the
 // gradebook. Every page is screenshotted into tests/e2e/screenshots/.
 
 import { test, before, after } from "node:test";
@@ -247,6 +247,120 @@ test("a refused or invalid controller is explained next to its field", async () 
   const why = await page.locator("#preview-h ~ div .status.error").textContent();
   assert.match(why, /falls|unstable|safe part of the track|unsafe/, `explained in plain words: ${why}`);
   await shot("student-refusal");
+  await logout();
+});
+
+// The rig scripts/e2e.sh started with a concealed effect (`--sim-effect RIG/EFFECT:...`):
+// its plant has physics its declared model leaves out, and the diagnosis must name it.
+const EFFECT_RIG = process.env.SIM_EFFECT_RIG ?? "sim-2";
+const EFFECT = process.env.SIM_EFFECT ?? "force_gain_error:gain=0.8";
+
+test("student: the rig's run differs from its model; Diagnose names the concealed effect and plots before and after", async () => {
+  const [effectName, effectParams] = EFFECT.split(":");
+  const [paramName, paramValue] = effectParams.split(",")[0].split("=");
+  await login(STUDENT);
+  await navTo("New experiment");
+  await page.getByRole("heading", { name: "New experiment" }).waitFor();
+  // The paper's gantry pole placement (Table I's Ip), a 5 cm square, 12 s.
+  await page.getByLabel("Configuration").selectOption("gantry");
+  await page.getByLabel("Gains K").check();
+  const k = [135.1, 45.34, -55.78, 4.149, -146.36];
+  for (let i = 0; i < 5; i++) await page.locator(`input[name="k${i + 1}"]`).fill(String(k[i]));
+  await page.getByLabel("Kind").selectOption("square");
+  await page.getByLabel("Amplitude (m)").fill("0.05");
+  await page.getByLabel("Period (s)").fill("8");
+  await page.getByLabel("Duration (s)").fill("12");
+  await page.getByLabel("Run on").selectOption(EFFECT_RIG);
+  await page.getByRole("button", { name: "Submit experiment" }).click();
+  await page.waitForURL(/#\/jobs\/\d+\/live$/);
+  const id = Number(/jobs\/(\d+)/.exec(page.url())[1]);
+  await page.locator("#open-results").waitFor({ timeout: 90000 });
+  await page.locator("#open-results").click();
+  await page.getByRole("heading", { name: `Experiment #${id}: results` }).waitFor();
+
+  // The options are checked before anything is sent; the message names the field.
+  const diagnose = page.getByRole("button", { name: "Diagnose mismatch" });
+  await diagnose.waitFor();
+  const train = page.getByLabel("Train fraction");
+  await train.fill("1.5");
+  await diagnose.click();
+  const refusal = await page.locator("#diagnosis .status.error").textContent();
+  assert.match(refusal, /Train fraction: must be between 0.2 and 0.9/, refusal);
+  assert.equal(await train.getAttribute("aria-invalid"), "true");
+  await train.fill("0.6");
+
+  // By keyboard: Enter on the focused button; it shows that it is busy.
+  await diagnose.focus();
+  await page.keyboard.press("Enter");
+  await page.locator("#diagnose[disabled]").waitFor({ timeout: 2000 }).catch(() => {});
+  await page.locator("#diagnosis-verdict").waitFor({ timeout: 60000 });
+  assert.equal(await page.locator("#diagnose").isDisabled(), false, "the button is back once the answer is drawn");
+  assert.equal(await page.locator("#diagnosis-verdict").getAttribute("data-verdict"), "explained", await page.locator("#diagnosis").textContent());
+  assert.match(await page.locator("#diagnosis-verdict").textContent(), /Verdict: Explained\./);
+
+  // The concealed effect is the first finding, its parameter fitted near the truth.
+  const first = page.locator("#diagnosis-findings tbody tr").first();
+  assert.equal(await first.locator("td").nth(1).locator(".effect").textContent(), effectName);
+  const params = await first.locator("td").nth(2).textContent();
+  const fitted = Number(new RegExp(`${paramName} = (-?[0-9.eE+-]+)`).exec(params)?.[1]);
+  const truth = Number(paramValue);
+  assert.ok(Math.abs(fitted - truth) <= 0.1 * Math.abs(truth), `${paramName} fitted ${fitted} (${params}), concealed ${truth}`);
+  assert.match(await first.locator("td").nth(3).textContent(), /^−\d+ %$/);
+
+  // Held-out RMS per signal: the corrected model is closer than the nominal one.
+  const fitRows = await page.locator("#diagnosis-fit tbody tr").evaluateAll((rs) => rs.map((r) => Array.from(r.children, (c) => c.textContent)));
+  assert.deepEqual(fitRows.map((r) => r[0]), ["x", "θ"]);
+  for (const [signal, before, after, , floor] of fitRows) {
+    assert.ok(parseFloat(after) < parseFloat(before), `${signal}: held-out RMS ${before} -> ${after}`);
+    assert.ok(parseFloat(floor) > 0, `${signal}: a noise floor (${floor})`);
+  }
+
+  // One chart per signal, three lines each, the mismatch windows shaded.
+  const charts = page.locator("figure.diagnosis-chart");
+  assert.equal(await charts.count(), 2);
+  for (let i = 0; i < 2; i++) {
+    const c = charts.nth(i);
+    await c.locator(".uplot canvas").waitFor();
+    const legend = await c.locator(".u-legend").textContent();
+    for (const s of ["recording", "nominal model", "corrected model"]) assert.match(legend, new RegExp(s), legend);
+    await page.waitForFunction((el) => Number(el.dataset.shaded) >= 0, await c.elementHandle());
+    // Pixels drawn: the canvas holds coloured (not white, not transparent) pixels.
+    const drawn = await c.locator(".uplot canvas").evaluate((cv) => {
+      const d = cv.getContext("2d").getImageData(0, 0, cv.width, cv.height).data;
+      let n = 0;
+      for (let j = 0; j < d.length; j += 4) if (d[j + 3] > 0 && (d[j] < 200 || d[j + 1] < 200 || d[j + 2] < 200)) n++;
+      return n;
+    });
+    assert.ok(drawn > 1000, `chart ${i} is drawn (${drawn} coloured pixels)`);
+  }
+  const shaded = await charts.evaluateAll((fs) => fs.map((f) => Number(f.dataset.shaded)));
+  assert.ok(shaded.some((n) => n > 0), `mismatch windows are shaded: ${shaded}`);
+
+  // Zoom by dragging across the first chart: both charts show the dragged span.
+  const over = charts.first().locator(".u-over");
+  await over.scrollIntoViewIfNeeded();
+  const box = await over.boundingBox();
+  await page.mouse.move(box.x + box.width * 0.3, box.y + box.height / 2);
+  await page.mouse.down();
+  await page.mouse.move(box.x + box.width * 0.5, box.y + box.height / 2, { steps: 5 });
+  await page.mouse.up();
+  const span = async (c) => Number(await c.getAttribute("data-x-max")) - Number(await c.getAttribute("data-x-min"));
+  const zoomed = await span(charts.first());
+  assert.ok(zoomed > 1.5 && zoomed < 3.5, `a drag over a fifth of 12 s shows about 2.4 s (${zoomed} s)`);
+  assert.ok(Math.abs((await span(charts.nth(1))) - zoomed) < 1e-6, "the other chart follows");
+  await charts.first().getByRole("button", { name: "Show everything" }).click();
+
+  await page.locator("#diagnosis").scrollIntoViewIfNeeded();
+  await shot("student-diagnosis");
+  await page.locator("#diagnosis").screenshot({ path: join(SHOTS, "student-diagnosis-section.png") });
+
+  // On a phone the findings stack and nothing scrolls sideways.
+  await page.setViewportSize({ width: 390, height: 844 });
+  await page.waitForTimeout(500);
+  const overflow = await page.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
+  assert.ok(overflow <= 1, `no sideways scrolling on a phone (overflow ${overflow} px)`);
+  await page.locator("#diagnosis").screenshot({ path: join(SHOTS, "phone-diagnosis.png") });
+  await page.setViewportSize({ width: 1280, height: 900 });
   await logout();
 });
 
