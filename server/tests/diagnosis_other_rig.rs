@@ -100,33 +100,6 @@ fn an_actuator_delay_on_the_other_axis_is_named_and_fitted() {
         &[("delay_s", 0.01)],
     )));
     let out = run(&rec);
-    for r in &out.ranking {
-        eprintln!("{r:?}");
-    }
-    {
-        use server::diagnosis::data::Data;
-        use server::diagnosis::replay::Model;
-        let data = Data::new(&rec, &RigParams::default()).unwrap();
-        let setup = server::diagnosis::Setup::new(&data, &Options::default());
-        let prob = setup.problem(&data);
-        for d in [
-            0.0, 0.008, 0.009, 0.0095, 0.01, 0.0105, 0.011, 0.0113, 0.012,
-        ] {
-            let model = Model {
-                params: data.params.clone(),
-                effects: Effects::from_named(&[NamedEffect::new(
-                    "actuator_delay",
-                    &[("delay_s", d)],
-                )])
-                .unwrap(),
-            };
-            let cost: f64 = prob.residuals(&model).iter().map(|v| v * v).sum();
-            eprintln!(
-                "DELAY {d} held {:.3} cost {cost:.1}",
-                prob.held_out(&model).1
-            );
-        }
-    }
     let first = out.report.diagnosis.first().expect("a finding");
     assert_eq!(first.effect, "actuator_delay", "{}", out.report.summary());
     let d = first.parameters["delay_s"];
