@@ -283,3 +283,41 @@ fn a_board_that_powered_up_off_centre_is_homed_through_the_serial_path() {
     assert!(emu.status().x_m.abs() < 5e-3, "{:?}", emu.status());
     assert!(rig.is_homed());
 }
+
+#[test]
+fn a_board_whose_plant_hides_an_effect_records_that_plant() {
+    // The emulated rig's plant has an effect its declared model lacks (the
+    // emulator's `--effect`): the serial run is the simulator's run of that plant,
+    // and not the declared model's.
+    let effects = rt_loop::effects::Effects::from_named(&[rt_loop::effects::NamedEffect::new(
+        "force_gain_error",
+        &[("gain", 0.8)],
+    )])
+    .unwrap();
+    let emu = BoardEmulator::start(EmulatorConfig {
+        effects: effects.clone(),
+        ..Default::default()
+    })
+    .unwrap();
+    let daq = SerialDaq::open(serial_config(&emu), &RigParams::default()).unwrap();
+    let mut rig = RigHandle::spawn(Box::new(daq), RigParams::default(), test_loop()).unwrap();
+    let (exp, _) = from_data("gantry_square_p6.json", 1.5);
+    let id = rig
+        .start(RunSpec {
+            experiment: exp.clone(),
+            supervisor: SupervisorConfig::default(),
+        })
+        .unwrap();
+    let out = wait_run(&mut rig, id, true, Duration::from_secs(20));
+    assert_eq!(out.reason, StopReason::Completed, "{out:?}");
+    let rt = recording(&exp, &out.samples);
+    let hidden = simulate(&rt_loop::sim::Experiment {
+        effects,
+        ..exp.clone()
+    })
+    .recording;
+    assert_eq!(rt.x, hidden.x);
+    assert_eq!(rt.theta, hidden.theta);
+    assert_ne!(rt.x, simulate(&exp).recording.x);
+    rig.shutdown();
+}

@@ -44,8 +44,14 @@ fn concealed_effects_are_found_fitted_and_improve_held_out_error() {
     }
     let sum = summarise(&scores);
     eprintln!("{sum:#?}");
-    assert!(sum.top1_single >= 0.5, "top-1 {}", sum.top1_single);
+    assert!(sum.top1_single >= 0.75, "top-1 {}", sum.top1_single);
+    assert!(sum.both_found >= 0.5, "both {}", sum.both_found);
     assert!(sum.clean_correct >= 0.75, "clean {}", sum.clean_correct);
+    assert!(
+        sum.params_within_25 >= 0.75,
+        "within 25 % {}",
+        sum.params_within_25
+    );
     assert!(
         sum.median_param_error <= 0.25,
         "param {}",

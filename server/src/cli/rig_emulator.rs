@@ -2,7 +2,8 @@
 //! pseudo-terminal. Prints the pty's path on the first line of stdout; a host opens
 //! it as it would open the board's `/dev/ttyACM0` and speaks rt-loop/PROTOCOL.md to
 //! it. The plant behind the board is the virtual rig (the paper's parameters, or a
-//! rig parameter file).
+//! rig parameter file), with `--effect` the physics that rig's declared model leaves
+//! out (a board whose plant the host's model gets wrong, for the diagnosis).
 
 use anyhow::Context;
 use rt_loop::daq::emulator::{BoardEmulator, EmulatorConfig};
@@ -20,6 +21,11 @@ pub struct Args {
     /// powered up elsewhere would: the host must home.
     #[arg(long, default_value_t = 0)]
     pub x_counter_offset: i64,
+    /// Physics the emulated plant has and the parameter file leaves out:
+    /// `NAME:PARAM=VALUE[,PARAM=VALUE]`, names of recording-format.md's vocabulary,
+    /// e.g. `actuator_delay:delay_s=0.006`. Repeatable.
+    #[arg(long = "effect", value_name = "NAME:PARAM=VALUE,...")]
+    pub effect: Vec<super::sim_effect::SimEffect>,
     /// Stop after this many seconds (default: run until killed).
     #[arg(long)]
     pub seconds: Option<f64>,
@@ -33,8 +39,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(p) => RigParams::load(p).with_context(|| format!("reading {}", p.display()))?,
         None => RigParams::default(),
     };
+    if let Some(e) = args.effect.iter().find(|e| e.rig.is_some()) {
+        anyhow::bail!(
+            "--effect {}: the emulator is one board; drop the `RIG/` prefix",
+            e.effect.effect
+        );
+    }
+    let effects = super::sim_effect::effects_for(&args.effect, "")
+        .map_err(|e| anyhow::anyhow!("--effect: {e}"))?;
     let cfg = EmulatorConfig {
         params,
+        effects,
         x_counter_offset: args.x_counter_offset,
         ..Default::default()
     };
