@@ -78,7 +78,7 @@ fn the_recording_says_1_khz_and_the_declared_axis() {
     // No angle sensor: only x is compared.
     let signals: Vec<&str> = out.floors.iter().map(|(s, _)| s.name()).collect();
     assert_eq!(signals, ["x"]);
-    assert!(out.report.fit.before.get("theta").is_none());
+    assert!(!out.report.fit.before.contains_key("theta"));
 }
 
 #[test]

@@ -272,17 +272,31 @@ pub fn vocabulary(data: &Data) -> Vec<Candidate> {
     add(
         "cart_coulomb_friction",
         "Coulomb/Stribeck cart friction missing from the declared model",
-        vec![param(
-            "coulomb_n",
-            0.0,
-            0.4 * fl,
-            0.5,
-            0.0,
-            1.0,
-            Linear,
-            6,
-            "Coulomb friction force (N) on the cart not in the declared model",
-        )],
+        vec![
+            param(
+                "coulomb_n",
+                0.0,
+                0.4 * fl,
+                0.5,
+                0.0,
+                1.0,
+                Linear,
+                6,
+                "Coulomb friction force (N) on the cart not in the declared model",
+            ),
+            param(
+                "stribeck_n",
+                0.0,
+                0.4 * fl,
+                0.0,
+                0.0,
+                1.0,
+                Linear,
+                0,
+                "extra breakaway force (N) at rest, decaying with speed (Stribeck, \
+                 100 s/m)",
+            ),
+        ],
     );
     add(
         "cart_mass_error",
