@@ -136,8 +136,12 @@ pub fn diagnose(
         .first()
         .is_some_and(|s| s.model.score < s.score_before)
         && sel.nominal.score > EXPLAINABLE;
-    let verdict_floors = noise::verdict_floors(&data, &nominal, method, ropts);
-    let beyond_noise = prob.score_with(&sel.nominal.held, &verdict_floors) > opts.significance;
+    let verdict_floors: Vec<(Signal, f64)> = noise::verdict_floors(&data, &nominal, method, ropts)
+        .iter()
+        .map(|(s, f)| (*s, f.total()))
+        .collect();
+    let beyond_noise =
+        select::combined_score(&sel.nominal.held, &verdict_floors) > opts.significance;
     let significant = beyond_noise || explains;
     let verdict = if !significant {
         Verdict::NoSignificantMismatch

@@ -138,32 +138,7 @@ impl Problem<'_> {
 
     /// Combined score: RMS over signals of each signal's RMS in floor units.
     pub fn score(&self, held: &[(Signal, f64)]) -> f64 {
-        let ss: f64 = held
-            .iter()
-            .zip(&self.floors)
-            .map(|((_, e), (_, f))| (e / f).powi(2))
-            .sum();
-        (ss / held.len().max(1) as f64).sqrt()
-    }
-
-    /// The combined score of held-out errors against other floors.
-    pub fn score_with(
-        &self,
-        held: &[(Signal, f64)],
-        floors: &[(Signal, super::noise::Floor)],
-    ) -> f64 {
-        let ss: f64 = held
-            .iter()
-            .map(|(s, e)| {
-                let f = floors
-                    .iter()
-                    .find(|(fs, _)| fs == s)
-                    .map(|(_, f)| f.total())
-                    .unwrap_or(1e-12);
-                (e / f).powi(2)
-            })
-            .sum();
-        (ss / held.len().max(1) as f64).sqrt()
+        combined_score(held, &self.floors)
     }
 
     /// The nominal model, evaluated.
@@ -405,4 +380,15 @@ fn last_implausibility(cands: &[Candidate], e: &Evaluated) -> f64 {
         .last()
         .map(|t| cands[t.candidate].implausibility(&t.values))
         .unwrap_or(0.0)
+}
+
+/// RMS over signals of each signal's held-out RMS error in units of its floor
+/// (floors in the same signal order as `held`).
+pub fn combined_score(held: &[(Signal, f64)], floors: &[(Signal, f64)]) -> f64 {
+    let ss: f64 = held
+        .iter()
+        .zip(floors)
+        .map(|((_, e), (_, f))| (e / f).powi(2))
+        .sum();
+    (ss / held.len().max(1) as f64).sqrt()
 }
