@@ -63,3 +63,37 @@ fn concealed_effects_are_found_fitted_and_improve_held_out_error() {
         sum.median_improvement
     );
 }
+
+/// A clean simulator run with large reversals (5 cm square, 8 s period): the cart
+/// sticks and slips at each hold, and where a short prediction starts within its
+/// encoder count decides when it breaks away. The verdict's floor must allow for
+/// that: this run was once reported `unexplained`.
+#[test]
+fn a_clean_run_with_large_reversals_has_no_significant_mismatch() {
+    use rt_loop::recording::Recording;
+    use rt_loop::reference::Reference;
+    use rt_loop::sim::{simulate, Experiment};
+    use rt_loop::Configuration;
+    use server::diagnosis::report::Verdict;
+    let exp = Experiment::state_feedback(
+        RigParams::default(),
+        Configuration::Gantry,
+        [135.10, 45.34, -55.78, 4.149, -146.36],
+        Reference::Square {
+            amplitude: 0.05,
+            period: 8.0,
+        },
+        12.0,
+    );
+    let rec = simulate(&exp).recording;
+    let rec = Recording::from_reader(&rec.sidecar_json(), rec.csv_string().as_bytes(), "clean")
+        .expect("round trip");
+    let out =
+        diagnose(&rec, &RigParams::default(), &Options::default(), &|_, _| {}).expect("diagnosis");
+    assert_eq!(
+        out.report.verdict,
+        Verdict::NoSignificantMismatch,
+        "{}",
+        out.report.summary()
+    );
+}
