@@ -210,8 +210,15 @@ fn run(
         // probe of the verdict's floor).
         let dq = o.position_perturbation * sign;
         let x = x + dq * data.position_sigma[0];
+        // With an elastic cable the encoder reads the motor side; the cart trails it
+        // by the stretch that carries the force, quasi-statically the last command
+        // over the stiffness (the motor side's own inertia is small).
+        let stretch = e
+            .cable
+            .map(|c| data.u[from - 1] / c.stiffness_n_per_m.max(1e-9))
+            .unwrap_or(0.0);
         let s = &mut plant.state;
-        s[X] = x;
+        s[X] = x - stretch;
         s[XM] = x;
         s[XD] = xd;
         s[XMD] = xd;

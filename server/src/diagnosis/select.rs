@@ -316,12 +316,20 @@ pub fn search(
             .filter(|f| f.penalised(cands) <= limit)
             .cloned()
             .collect();
-        // The held-out data ranks them (fits is sorted); only where it cannot choose
-        // at all (within TIE of the best) does the prior, the smaller deviation from
-        // the nominal rig in typical magnitudes.
+        // The held-out data ranks them (fits is sorted). Where it cannot choose (within
+        // TIE of the best), the training fit, on more data, does; where neither can,
+        // the prior: the smaller deviation from the nominal rig in typical magnitudes.
         let tie = best.penalised(cands) * (1.0 + TIE);
-        if let Some(k) = (0..group.len())
+        let tied: Vec<usize> = (0..group.len())
             .filter(|&k| group[k].penalised(cands) <= tie)
+            .collect();
+        let best_train = tied
+            .iter()
+            .map(|&k| group[k].train_cost)
+            .fold(f64::INFINITY, f64::min);
+        if let Some(k) = tied
+            .into_iter()
+            .filter(|&k| group[k].train_cost <= best_train * (1.0 + TIE))
             .min_by(|&a, &b| {
                 last_implausibility(cands, &group[a])
                     .total_cmp(&last_implausibility(cands, &group[b]))
