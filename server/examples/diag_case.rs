@@ -12,6 +12,7 @@ fn main() {
         Some("inverted") => Kind::Inverted,
         Some("cart_only") => Kind::CartOnly,
         Some("free_decay") => Kind::FreeDecay,
+        Some("cart_forcing") => Kind::CartForcing,
         _ => Kind::Gantry,
     };
     if a.get(1).map(String::as_str) == Some("batch") {
@@ -51,6 +52,7 @@ fn main() {
 fn batch(n: u64) {
     let kinds: Vec<Kind> = match std::env::var("DIAG_KINDS").as_deref() {
         Ok("rod") => vec![Kind::Gantry, Kind::Inverted],
+        Ok("forcing") => vec![Kind::CartForcing],
         _ => Kind::ALL.to_vec(),
     };
     for kind in kinds {

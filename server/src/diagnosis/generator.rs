@@ -20,14 +20,18 @@ pub enum Kind {
     Inverted,
     CartOnly,
     FreeDecay,
+    /// Open-loop sinusoidal forcing with the rod removed (the paper's fig. 5
+    /// identification experiment).
+    CartForcing,
 }
 
 impl Kind {
-    pub const ALL: [Kind; 4] = [
+    pub const ALL: [Kind; 5] = [
         Kind::Gantry,
         Kind::Inverted,
         Kind::CartOnly,
         Kind::FreeDecay,
+        Kind::CartForcing,
     ];
 
     pub fn name(self) -> &'static str {
@@ -36,6 +40,7 @@ impl Kind {
             Kind::Inverted => "inverted",
             Kind::CartOnly => "cart_only",
             Kind::FreeDecay => "free_decay",
+            Kind::CartForcing => "cart_forcing",
         }
     }
 
@@ -82,6 +87,18 @@ impl Kind {
                 "cart_mass_error",
                 "position_dependent_friction",
             ],
+            // Open loop, nothing holds the cart: a constant force shows as drift.
+            Kind::CartForcing => &[
+                "actuator_delay",
+                "actuator_lag",
+                "force_gain_error",
+                "actuator_deadzone",
+                "force_offset",
+                "cable_compliance",
+                "cart_coulomb_friction",
+                "cart_mass_error",
+                "position_dependent_friction",
+            ],
             Kind::FreeDecay => &[
                 "angle_sensor_offset",
                 "track_tilt",
@@ -98,7 +115,7 @@ pub fn look_alike(kind: Kind, a: &str, b: &str) -> bool {
     let pair = |x: &str, y: &str| (a == x && b == y) || (a == y && b == x);
     match kind {
         Kind::FreeDecay => pair("angle_sensor_offset", "track_tilt"),
-        Kind::CartOnly => pair("force_offset", "track_tilt"),
+        Kind::CartOnly | Kind::CartForcing => pair("force_offset", "track_tilt"),
         _ => false,
     }
 }
@@ -229,6 +246,23 @@ fn experiment(
                     .unwrap_or_default()
             });
             (exp, model)
+        }
+        Kind::CartForcing => {
+            let mut exp = Experiment::state_feedback(
+                p,
+                Configuration::CartOnly,
+                [0.0; 5],
+                Reference::Zero,
+                6.0,
+            );
+            // Above the breakaway force, fast enough to stay clear of the end stops.
+            exp.drive = Drive::OpenLoop(Input::Sines {
+                components: vec![
+                    [rng.gen_range(7.0..9.0), rng.gen_range(2.0..3.0), 0.0],
+                    [rng.gen_range(1.5..3.0), rng.gen_range(4.0..6.0), 0.0],
+                ],
+            });
+            (exp, None)
         }
         Kind::FreeDecay => {
             let mut exp = Experiment::state_feedback(
