@@ -218,6 +218,11 @@ fn experiment(
                 },
                 10.0,
             );
+            // Caught a few milliradians off upright, as a rod raised by hand is: a
+            // simulated rod released exactly upright over a cart held by its
+            // stiction could stay there, which no rig does.
+            let mut exp = exp;
+            exp.theta0 += signed(rng, 0.002, 0.01);
             (exp, None)
         }
         Kind::CartOnly => {
