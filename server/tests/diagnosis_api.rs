@@ -16,21 +16,9 @@ async fn a_stored_virtual_job_is_diagnosed_through_the_api() {
     let (_inst, _course) = class(&s, &["alice", "bob"]).await;
     let alice = Api::login(&s, "alice", "alice-password").await;
     let reference = json!({"kind": "square", "amplitude": 0.03, "period": 4});
-    let (st, job) = alice
-        .post(
-            "/api/jobs",
-            job("virtual", "gantry", K_GANTRY, reference, 6.0),
-        )
+    let (id, d) = alice
+        .run_and_diagnose("virtual", reference, 6.0, Duration::from_secs(60))
         .await;
-    assert_eq!(st, StatusCode::CREATED, "{job}");
-    let id = job["id"].as_i64().unwrap();
-    let done = alice.wait_job(id, Duration::from_secs(60)).await;
-    assert_eq!(done["status"], "done", "{done}");
-
-    let (st, d) = alice
-        .post(&format!("/api/jobs/{id}/diagnose"), json!({}))
-        .await;
-    assert_eq!(st, StatusCode::OK, "{d}");
     let rep = &d["report"];
     assert_eq!(
         rep["verdict"], "no_significant_mismatch",

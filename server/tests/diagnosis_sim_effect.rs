@@ -7,7 +7,6 @@
 mod common;
 
 use common::*;
-use reqwest::StatusCode;
 use serde_json::json;
 use std::process::Command;
 use std::time::Duration;
@@ -27,22 +26,9 @@ async fn the_diagnosis_names_the_effect_a_rig_conceals() {
     let token = add_user(&s.db, "student", "alice", "alice-password");
     let alice = Api::bearer(&s, &token);
     let reference = json!({"kind": "square", "amplitude": 0.05, "period": 8});
-    let (st, job) = alice
-        .post(
-            "/api/jobs",
-            job("sim-2", "gantry", K_GANTRY, reference, 12.0),
-        )
+    let (_, d) = alice
+        .run_and_diagnose("sim-2", reference, 12.0, Duration::from_secs(120))
         .await;
-    // The precheck uses the declared model: the controller is accepted.
-    assert_eq!(st, StatusCode::CREATED, "{job}");
-    let id = job["id"].as_i64().unwrap();
-    let done = alice.wait_job(id, Duration::from_secs(120)).await;
-    assert_eq!(done["status"], "done", "{done}");
-
-    let (st, d) = alice
-        .post(&format!("/api/jobs/{id}/diagnose"), json!({}))
-        .await;
-    assert_eq!(st, StatusCode::OK, "{d}");
     let rep = &d["report"];
     assert_eq!(rep["verdict"], "explained", "{}", d["summary"]);
     let first = &rep["diagnosis"][0];

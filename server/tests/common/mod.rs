@@ -241,6 +241,33 @@ impl Api {
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
     }
+
+    /// Submit a gantry job with the paper's gains to `target`, wait until it is
+    /// done, and ask for its diagnosis: (job id, the diagnose answer).
+    pub async fn run_and_diagnose(
+        &self,
+        target: &str,
+        reference: Value,
+        duration_s: f64,
+        timeout: Duration,
+    ) -> (i64, Value) {
+        let (st, job) = self
+            .post(
+                "/api/jobs",
+                job(target, "gantry", K_GANTRY, reference, duration_s),
+            )
+            .await;
+        // The precheck uses the declared model: the controller is accepted.
+        assert_eq!(st, StatusCode::CREATED, "{job}");
+        let id = job["id"].as_i64().expect("job id");
+        let done = self.wait_job(id, timeout).await;
+        assert_eq!(done["status"], "done", "{done}");
+        let (st, d) = self
+            .post(&format!("/api/jobs/{id}/diagnose"), serde_json::json!({}))
+            .await;
+        assert_eq!(st, StatusCode::OK, "{d}");
+        (id, d)
+    }
 }
 
 pub type Ws =
