@@ -9,7 +9,7 @@ use rt_loop::daq::protocol::{self, msg, status, Decoder, Frame, SamplePayload, M
 use rt_loop::daq::serial::{SerialConfig, SerialDaq};
 use rt_loop::daq::{Daq, DaqError};
 use rt_loop::rt::{recording, RigEvent, RigHandle, RunSpec, StopReason, SupervisorConfig};
-use rt_loop::sim::simulate;
+use rt_loop::sim::{simulate, Experiment};
 use rt_loop::RigParams;
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
@@ -33,10 +33,11 @@ fn serial_config(emu: &BoardEmulator) -> SerialConfig {
     }
 }
 
-#[test]
-fn closed_loop_through_the_emulator_matches_the_sim_backend() {
-    let _one = one_at_a_time();
-    let emu = BoardEmulator::start(EmulatorConfig::default()).unwrap();
+/// The gantry run of the reference recording (1.5 s) started through a board
+/// emulated with `cfg`: the board (to damage or inspect), the rig, the experiment
+/// and the run's id.
+fn gantry_run_through(cfg: EmulatorConfig) -> (BoardEmulator, RigHandle, Experiment, u64) {
+    let emu = BoardEmulator::start(cfg).unwrap();
     let daq = SerialDaq::open(serial_config(&emu), &RigParams::default()).unwrap();
     let mut rig = RigHandle::spawn(Box::new(daq), RigParams::default(), test_loop()).unwrap();
     let (exp, _) = from_data("gantry_square_p6.json", 1.5);
@@ -46,6 +47,13 @@ fn closed_loop_through_the_emulator_matches_the_sim_backend() {
             supervisor: SupervisorConfig::default(),
         })
         .unwrap();
+    (emu, rig, exp, id)
+}
+
+#[test]
+fn closed_loop_through_the_emulator_matches_the_sim_backend() {
+    let _one = one_at_a_time();
+    let (emu, mut rig, exp, id) = gantry_run_through(EmulatorConfig::default());
     // Damage three of the board's answers during the run: the host must detect each,
     // count it, never use it, and ask again.
     std::thread::sleep(Duration::from_millis(200));
@@ -308,24 +316,14 @@ fn a_board_whose_plant_hides_an_effect_records_that_plant() {
         &[("gain", 0.8)],
     )])
     .unwrap();
-    let emu = BoardEmulator::start(EmulatorConfig {
+    let (_emu, mut rig, exp, id) = gantry_run_through(EmulatorConfig {
         effects: effects.clone(),
         ..Default::default()
-    })
-    .unwrap();
-    let daq = SerialDaq::open(serial_config(&emu), &RigParams::default()).unwrap();
-    let mut rig = RigHandle::spawn(Box::new(daq), RigParams::default(), test_loop()).unwrap();
-    let (exp, _) = from_data("gantry_square_p6.json", 1.5);
-    let id = rig
-        .start(RunSpec {
-            experiment: exp.clone(),
-            supervisor: SupervisorConfig::default(),
-        })
-        .unwrap();
+    });
     let out = wait_run(&mut rig, id, true, Duration::from_secs(20));
     assert_eq!(out.reason, StopReason::Completed, "{out:?}");
     let rt = recording(&exp, &out.samples);
-    let hidden = simulate(&rt_loop::sim::Experiment {
+    let hidden = simulate(&Experiment {
         effects,
         ..exp.clone()
     })
