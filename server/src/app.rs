@@ -41,7 +41,7 @@ fn api_routes() -> Router<AppState> {
         .route("/api/rigs/{name}/live", get(live::rig_live))
         .route(
             "/api/slots/{id}",
-            axum::routing::delete(rigs::slots::delete),
+            axum::routing::delete(rigs::slots::delete).patch(rigs::slots::move_slot),
         )
         .route(
             "/api/slots/{id}/book",

@@ -28,6 +28,7 @@ use utoipa::OpenApi;
         crate::rigs::slots::book,
         crate::rigs::slots::unbook,
         crate::rigs::slots::delete,
+        crate::rigs::slots::move_slot,
         crate::jobs::submit,
         crate::jobs::list,
         crate::jobs::get,

@@ -285,3 +285,90 @@ async fn cancelling_a_running_rig_job_stops_the_loop_and_keeps_what_ran() {
     let (_, rigs) = api.get("/api/rigs").await;
     assert_eq!(rigs[0]["status"], "idle");
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn an_instructor_moves_a_booked_slot_and_the_booking_stays() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = Server::start(dir.path(), &[]);
+    let (carol, course) = class(&s, &["alice", "bob"]).await;
+    let alice = Api::login(&s, "alice", "alice-password").await;
+    let at = |h: i64| {
+        (time::OffsetDateTime::now_utc() + time::Duration::hours(h))
+            .format(&time::format_description::well_known::Rfc3339)
+            .unwrap()
+    };
+    let (_, a) = carol
+        .post(
+            "/api/rigs/sim-1/slots",
+            json!({"start": at(2), "end": at(3), "course_id": course}),
+        )
+        .await;
+    let (_, b) = carol
+        .post(
+            "/api/rigs/sim-1/slots",
+            json!({"start": at(5), "end": at(6), "course_id": course}),
+        )
+        .await;
+    let (aid, bid) = (a["id"].as_i64().unwrap(), b["id"].as_i64().unwrap());
+    let (st, _) = alice
+        .post(&format!("/api/slots/{aid}/book"), json!({}))
+        .await;
+    assert_eq!(st, StatusCode::OK);
+
+    // Moved an hour later: same slot, new times, still alice's.
+    let (st, moved) = carol
+        .send(
+            Method::PATCH,
+            &format!("/api/slots/{aid}"),
+            Some(json!({"start": at(3), "end": at(4)})),
+        )
+        .await;
+    assert_eq!(st, StatusCode::OK, "{moved}");
+    assert_eq!(moved["id"].as_i64(), Some(aid));
+    assert_eq!(moved["booked_by"], "alice");
+    let (_, list) = carol.get("/api/rigs/sim-1/slots").await;
+    let listed = list
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|x| x["id"].as_i64() == Some(aid))
+        .cloned()
+        .unwrap();
+    assert_eq!(listed["start"], moved["start"]);
+
+    // Onto the other slot: refused, naming the field; nothing changes.
+    let (st, e) = carol
+        .send(
+            Method::PATCH,
+            &format!("/api/slots/{aid}"),
+            Some(json!({"start": at(5), "end": at(6)})),
+        )
+        .await;
+    assert_eq!(
+        (st, e["field"].as_str()),
+        (StatusCode::UNPROCESSABLE_ENTITY, Some("start")),
+        "{e}"
+    );
+    let (st, e) = carol
+        .send(
+            Method::PATCH,
+            &format!("/api/slots/{bid}"),
+            Some(json!({"start": at(7), "end": at(6)})),
+        )
+        .await;
+    assert_eq!(
+        (st, e["field"].as_str()),
+        (StatusCode::UNPROCESSABLE_ENTITY, Some("end"))
+    );
+    // A student may not move slots.
+    let (st, _) = alice
+        .send(
+            Method::PATCH,
+            &format!("/api/slots/{bid}"),
+            Some(json!({"start": at(8), "end": at(9)})),
+        )
+        .await;
+    assert_eq!(st, StatusCode::FORBIDDEN);
+    let (_, list) = carol.get("/api/rigs/sim-1/slots").await;
+    assert_eq!(list.as_array().unwrap().len(), 2, "{list}");
+}

@@ -119,19 +119,7 @@ pub async fn create(
         .get(&rig)
         .ok_or_else(|| ApiError::not_found("rig"))?;
     let req: NewSlot = parse_json(&body)?;
-    let start = db::parse_time(&req.start)
-        .ok_or_else(|| ApiError::validation("start", "must be an RFC 3339 time"))?;
-    let end = db::parse_time(&req.end)
-        .ok_or_else(|| ApiError::validation("end", "must be an RFC 3339 time"))?;
-    if end <= start {
-        return Err(ApiError::validation("end", "must be after start"));
-    }
-    if end - start > time::Duration::hours(MAX_SLOT_H) {
-        return Err(ApiError::validation(
-            "end",
-            format!("a slot lasts at most {MAX_SLOT_H} h"),
-        ));
-    }
+    let (s, e) = slot_times(&req.start, &req.end)?;
     let (course_id, student_id) = match (req.course_id, &req.student) {
         (Some(c), None) => {
             let c = crate::courses::course_json(&st.db, c)
@@ -153,22 +141,8 @@ pub async fn create(
             ))
         }
     };
-    let (s, e) = (db::fmt_time(start), db::fmt_time(end));
     let mut tx = st.db.begin().await?;
-    let overlap: i64 = sqlx::query_scalar(
-        "SELECT COUNT(*) FROM slots WHERE rig = ? AND start_at < ? AND end_at > ?",
-    )
-    .bind(&rig)
-    .bind(&e)
-    .bind(&s)
-    .fetch_one(&mut *tx)
-    .await?;
-    if overlap > 0 {
-        return Err(ApiError::validation(
-            "start",
-            "overlaps another slot of this rig",
-        ));
-    }
+    refuse_overlap(&mut tx, &rig, &s, &e, None).await?;
     let id = sqlx::query(
         "INSERT INTO slots (rig, start_at, end_at, course_id, student_id, created_by) VALUES (?, ?, ?, ?, ?, ?)",
     )
@@ -186,6 +160,90 @@ pub async fn create(
         StatusCode::CREATED,
         Json(slot_row(&st.db, id).await?.into()),
     ))
+}
+
+/// A slot's start and end, checked: RFC 3339, end after start, at most
+/// [`MAX_SLOT_H`]; in the database's format.
+fn slot_times(start: &str, end: &str) -> ApiResult<(String, String)> {
+    let s = db::parse_time(start)
+        .ok_or_else(|| ApiError::validation("start", "must be an RFC 3339 time"))?;
+    let e = db::parse_time(end)
+        .ok_or_else(|| ApiError::validation("end", "must be an RFC 3339 time"))?;
+    if e <= s {
+        return Err(ApiError::validation("end", "must be after start"));
+    }
+    if e - s > time::Duration::hours(MAX_SLOT_H) {
+        return Err(ApiError::validation(
+            "end",
+            format!("a slot lasts at most {MAX_SLOT_H} h"),
+        ));
+    }
+    Ok((db::fmt_time(s), db::fmt_time(e)))
+}
+
+/// Refuse `[start, end)` on `rig` if another slot (not `except`) overlaps it.
+async fn refuse_overlap(
+    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+    rig: &str,
+    start: &str,
+    end: &str,
+    except: Option<i64>,
+) -> ApiResult<()> {
+    let overlap: i64 = sqlx::query_scalar(
+        "SELECT COUNT(*) FROM slots WHERE rig = ? AND start_at < ? AND end_at > ? AND id != ?",
+    )
+    .bind(rig)
+    .bind(end)
+    .bind(start)
+    .bind(except.unwrap_or(-1))
+    .fetch_one(&mut **tx)
+    .await?;
+    if overlap > 0 {
+        return Err(ApiError::validation(
+            "start",
+            "overlaps another slot of this rig",
+        ));
+    }
+    Ok(())
+}
+
+#[derive(Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MoveSlot {
+    pub start: String,
+    pub end: String,
+}
+
+/// `PATCH /api/slots/{id}`: move a slot in time. Its course or student and its
+/// booking stay; the new times are checked as a new slot's are.
+#[utoipa::path(patch, path = "/api/slots/{id}", request_body = MoveSlot,
+    responses((status = 200, body = Slot), (status = 403), (status = 404), (status = 422)))]
+pub async fn move_slot(
+    State(st): State<AppState>,
+    user: CurrentUser,
+    Path(id): Path<i64>,
+    body: axum::body::Bytes,
+) -> ApiResult<Json<Slot>> {
+    user.require(Role::Instructor)?;
+    let req: MoveSlot = parse_json(&body)?;
+    let (s, e) = slot_times(&req.start, &req.end)?;
+    let old = slot_row(&st.db, id).await?;
+    if !user.is_admin() && old.created_by != user.id {
+        return Err(ApiError::forbidden(
+            "only the instructor who made the slot, or an admin, moves it",
+        ));
+    }
+    let mut tx = st.db.begin().await?;
+    refuse_overlap(&mut tx, &old.rig, &s, &e, Some(id)).await?;
+    sqlx::query("UPDATE slots SET start_at = ?, end_at = ? WHERE id = ?")
+        .bind(&s)
+        .bind(&e)
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+    tx.commit().await?;
+    st.rigs.wake(&old.rig);
+    Ok(Json(slot_row(&st.db, id).await?.into()))
 }
 
 /// `GET /api/rigs/{name}/slots`

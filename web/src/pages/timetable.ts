@@ -1,6 +1,6 @@
 // The rig timetable: slots per rig (create, move, delete) and who booked them.
 
-import { api, isMissing, list } from "../api";
+import { api, list } from "../api";
 import type { Ctx } from "../main";
 import { field, fmtTime, fromLocalInput, h, select, showError, showOk, statusBox, table, toLocalInput } from "../ui";
 import { loadRigs, type Slot } from "./dashboard";
@@ -77,25 +77,10 @@ export async function timetablePage(root: HTMLElement, _ctx: Ctx): Promise<void>
     return box;
   };
 
-  // The API may not move a slot in place: then make the new one, and only
-  // when that worked delete the old one (a booked slot would lose its booking,
-  // so that is refused instead).
+  // Moved in place: the slot keeps its course or student and its booking.
   const moveSlot = async (s: Slot, ns: string, ne: string) => {
     try {
-      try {
-        await api("PATCH", `/api/slots/${s.id}`, { start: ns, end: ne });
-      } catch (e) {
-        if (!isMissing(e)) throw e;
-        if (s.booked_by) throw new Error(`${s.booked_by} has booked this slot: cancel the booking first, or delete it and create a new one.`);
-        await api("DELETE", `/api/slots/${s.id}`);
-        try {
-          await api("POST", `/api/rigs/${encodeURIComponent(s.rig)}/slots`, { start: ns, end: ne, ...(s.student ? { student: s.student } : { course_id: s.course_id }) });
-        } catch (err) {
-          // Put the old slot back so nothing is lost.
-          await api("POST", `/api/rigs/${encodeURIComponent(s.rig)}/slots`, { start: s.start, end: s.end, ...(s.student ? { student: s.student } : { course_id: s.course_id }) }).catch(() => undefined);
-          throw err;
-        }
-      }
+      await api("PATCH", `/api/slots/${s.id}`, { start: ns, end: ne });
       showOk(status, `Slot moved to ${fmtTime(ns)} – ${fmtTime(ne)}.`);
       await refresh();
     } catch (e) {
