@@ -206,6 +206,20 @@ pub struct LoginRequest {
     responses((status = 200, description = "logged in; sets the session cookie"), (status = 401)))]
 pub async fn login(State(st): State<AppState>, body: axum::body::Bytes) -> ApiResult<Response> {
     let req: LoginRequest = crate::error::parse_json(&body)?;
+    if let Err(wait) = st
+        .login_throttle
+        .check(&req.name, std::time::Instant::now())
+    {
+        return Err(ApiError::new(
+            StatusCode::TOO_MANY_REQUESTS,
+            "too_many_attempts",
+            format!(
+                "too many wrong passwords for this name: try again in {} s",
+                wait.as_secs().max(1)
+            ),
+        )
+        .with_field("password"));
+    }
     let row: Option<(i64, String)> =
         sqlx::query_as("SELECT id, password_hash FROM users WHERE name = ?")
             .bind(&req.name)
@@ -222,7 +236,12 @@ pub async fn login(State(st): State<AppState>, body: axum::body::Bytes) -> ApiRe
         }
         None => None,
     };
-    let id = ok_id.ok_or_else(|| ApiError::unauthorized("wrong name or password"))?;
+    let Some(id) = ok_id else {
+        st.login_throttle
+            .failed(&req.name, std::time::Instant::now());
+        return Err(ApiError::unauthorized("wrong name or password"));
+    };
+    st.login_throttle.succeeded(&req.name);
     let (_, secret) = issue_credential(&st.db, id, "session", None).await?;
     let user = crate::users::user_json(&st.db, id).await?;
     let cookie = format!(

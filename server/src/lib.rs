@@ -14,6 +14,7 @@ pub mod error;
 pub mod grading;
 pub mod jobs;
 pub mod live;
+pub mod login_throttle;
 pub mod openapi;
 pub mod rigs;
 pub mod state;

@@ -44,6 +44,8 @@ pub struct AppState {
     pub rigs: Arc<Rigs>,
     /// Bounds the virtual runs computed at once on the blocking pool.
     pub virtual_pool: Arc<Semaphore>,
+    /// Wrong passwords per account name, to slow guessing.
+    pub login_throttle: Arc<crate::login_throttle::LoginThrottle>,
 }
 
 impl AppState {
@@ -55,6 +57,7 @@ impl AppState {
             live: LiveRegistry::default(),
             rigs: Arc::new(rigs),
             virtual_pool: Arc::new(Semaphore::new(workers)),
+            login_throttle: Arc::default(),
         }
     }
 }

@@ -1,6 +1,7 @@
 //! The access rules: a student cannot read, cancel, download or watch another's job
 //! (each answers 404, as for a job that does not exist); the instructor of the
-//! student's course can; another instructor cannot; nobody anonymous can.
+//! student's course can; another instructor cannot; nobody anonymous can. Password
+//! guessing is paused per account.
 
 mod common;
 use common::*;
@@ -177,4 +178,43 @@ async fn jobs_are_visible_to_their_owner_and_the_owners_instructor_only() {
         (st, e["error"].as_str()),
         (StatusCode::UNAUTHORIZED, Some("unauthorized"))
     );
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn password_guessing_is_paused_per_account() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = Server::start(dir.path(), &[]);
+    let _ = class(&s, &["alice", "bob"]).await;
+    let http = reqwest::Client::new();
+    let try_login = |name: &'static str, password: &'static str| {
+        let http = http.clone();
+        let url = format!("{}/api/login", s.base);
+        async move {
+            let r = http
+                .post(url)
+                .json(&json!({"name": name, "password": password}))
+                .send()
+                .await
+                .unwrap();
+            let st = r.status();
+            (st, r.json::<serde_json::Value>().await.unwrap_or_default())
+        }
+    };
+    for _ in 0..5 {
+        let (st, _) = try_login("alice", "not-her-password").await;
+        assert_eq!(st, StatusCode::UNAUTHORIZED);
+    }
+    // The sixth try, even with the right password, waits out the pause.
+    let (st, e) = try_login("alice", "alice-password").await;
+    assert_eq!(st, StatusCode::TOO_MANY_REQUESTS, "{e}");
+    assert_eq!(e["field"], "password", "{e}");
+    // Another account is not affected.
+    let (st, _) = try_login("bob", "bob-password").await;
+    assert_eq!(st, StatusCode::OK);
+    // After the pause the right password works, and clears the count.
+    tokio::time::sleep(std::time::Duration::from_millis(2100)).await;
+    let (st, _) = try_login("alice", "alice-password").await;
+    assert_eq!(st, StatusCode::OK);
+    let (st, _) = try_login("alice", "not-her-password").await;
+    assert_eq!(st, StatusCode::UNAUTHORIZED);
 }
