@@ -280,21 +280,7 @@ fn a_board_that_powered_up_off_centre_is_homed_through_the_serial_path() {
     let daq = SerialDaq::open(cfg, &RigParams::default()).unwrap();
     let mut rig = RigHandle::spawn(Box::new(daq), RigParams::default(), test_loop()).unwrap();
     assert!(rig.needs_homing() && !rig.is_homed());
-    let homing = rt_loop::rt::HomingConfig {
-        speed_m_s: 0.1,
-        ..Default::default()
-    };
-    let id = rig.home(homing, SupervisorConfig::default()).unwrap();
-    let out = wait_run(&mut rig, id, true, Duration::from_secs(15));
-    assert_eq!(out.reason, StopReason::Completed, "{:?}", out.reason);
-    let offset = out
-        .events
-        .iter()
-        .find_map(|e| match e {
-            RigEvent::Homed { x_offset_m } => Some(*x_offset_m),
-            _ => None,
-        })
-        .expect("Homed event");
+    let (_, offset) = home_completed(&mut rig, Duration::from_secs(15));
     let want = 700.0 * RigParams::default().x_resolution_m;
     assert!(
         (offset - want).abs() < 2e-4,

@@ -9,9 +9,7 @@ use rt_loop::daq::{DaqError, SimDaq};
 use rt_loop::effects::Effects;
 use rt_loop::recording::ControllerSpec;
 use rt_loop::reference::{Input, Reference};
-use rt_loop::rt::{
-    HomingConfig, RigEvent, RigHandle, RunSpec, Sample, StopReason, SupervisorConfig,
-};
+use rt_loop::rt::{RigEvent, RigHandle, RunSpec, Sample, StopReason, SupervisorConfig};
 use rt_loop::sim::{simulate, Drive, Experiment};
 use rt_loop::RigParams;
 use std::time::Duration;
@@ -287,21 +285,7 @@ fn homing_finds_the_track_zero_on_the_limit_switch() {
             supervisor: SupervisorConfig::default(),
         })
         .is_err());
-    let cfg = HomingConfig {
-        speed_m_s: 0.1,
-        ..Default::default()
-    };
-    let id = rig.home(cfg, SupervisorConfig::default()).unwrap();
-    let out = wait_run(&mut rig, id, true, Duration::from_secs(10));
-    assert_eq!(out.reason, StopReason::Completed, "{:?}", out.reason);
-    let offset = out
-        .events
-        .iter()
-        .find_map(|e| match e {
-            RigEvent::Homed { x_offset_m } => Some(*x_offset_m),
-            _ => None,
-        })
-        .expect("Homed event");
+    let (out, offset) = home_completed(&mut rig, Duration::from_secs(10));
     assert!((offset - 0.0371).abs() < 2e-4, "offset {offset}");
     // It went to the switch and came back to the centre (the samples of the homing
     // run are the raw counter's).

@@ -169,3 +169,26 @@ impl rt_loop::daq::Daq for Scripted {
         }
     }
 }
+
+/// Home the rig at 0.1 m/s, wait for the homing run to complete, and return it with
+/// the offset (m) its `Homed` event reports.
+pub fn home_completed(rig: &mut RigHandle, timeout: Duration) -> (Outcome, f64) {
+    let cfg = rt_loop::rt::HomingConfig {
+        speed_m_s: 0.1,
+        ..Default::default()
+    };
+    let id = rig
+        .home(cfg, rt_loop::rt::SupervisorConfig::default())
+        .unwrap();
+    let out = wait_run(rig, id, true, timeout);
+    assert_eq!(out.reason, StopReason::Completed, "{:?}", out.reason);
+    let offset = out
+        .events
+        .iter()
+        .find_map(|e| match e {
+            RigEvent::Homed { x_offset_m } => Some(*x_offset_m),
+            _ => None,
+        })
+        .expect("Homed event");
+    (out, offset)
+}
