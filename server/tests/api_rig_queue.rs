@@ -286,6 +286,16 @@ async fn cancelling_a_running_rig_job_stops_the_loop_and_keeps_what_ran() {
     assert_eq!(rigs[0]["status"], "idle");
 }
 
+/// `PATCH /api/slots/{id}` to `[start, end)`.
+async fn move_slot(api: &Api, id: i64, start: String, end: String) -> (StatusCode, Value) {
+    api.send(
+        Method::PATCH,
+        &format!("/api/slots/{id}"),
+        Some(json!({"start": start, "end": end})),
+    )
+    .await
+}
+
 #[tokio::test(flavor = "multi_thread")]
 async fn an_instructor_moves_a_booked_slot_and_the_booking_stays() {
     let dir = tempfile::tempdir().unwrap();
@@ -316,13 +326,7 @@ async fn an_instructor_moves_a_booked_slot_and_the_booking_stays() {
     assert_eq!(st, StatusCode::OK);
 
     // Moved an hour later: same slot, new times, still alice's.
-    let (st, moved) = carol
-        .send(
-            Method::PATCH,
-            &format!("/api/slots/{aid}"),
-            Some(json!({"start": at(3), "end": at(4)})),
-        )
-        .await;
+    let (st, moved) = move_slot(&carol, aid, at(3), at(4)).await;
     assert_eq!(st, StatusCode::OK, "{moved}");
     assert_eq!(moved["id"].as_i64(), Some(aid));
     assert_eq!(moved["booked_by"], "alice");
@@ -337,37 +341,19 @@ async fn an_instructor_moves_a_booked_slot_and_the_booking_stays() {
     assert_eq!(listed["start"], moved["start"]);
 
     // Onto the other slot: refused, naming the field; nothing changes.
-    let (st, e) = carol
-        .send(
-            Method::PATCH,
-            &format!("/api/slots/{aid}"),
-            Some(json!({"start": at(5), "end": at(6)})),
-        )
-        .await;
+    let (st, e) = move_slot(&carol, aid, at(5), at(6)).await;
     assert_eq!(
         (st, e["field"].as_str()),
         (StatusCode::UNPROCESSABLE_ENTITY, Some("start")),
         "{e}"
     );
-    let (st, e) = carol
-        .send(
-            Method::PATCH,
-            &format!("/api/slots/{bid}"),
-            Some(json!({"start": at(7), "end": at(6)})),
-        )
-        .await;
+    let (st, e) = move_slot(&carol, bid, at(7), at(6)).await;
     assert_eq!(
         (st, e["field"].as_str()),
         (StatusCode::UNPROCESSABLE_ENTITY, Some("end"))
     );
     // A student may not move slots.
-    let (st, _) = alice
-        .send(
-            Method::PATCH,
-            &format!("/api/slots/{bid}"),
-            Some(json!({"start": at(8), "end": at(9)})),
-        )
-        .await;
+    let (st, _) = move_slot(&alice, bid, at(8), at(9)).await;
     assert_eq!(st, StatusCode::FORBIDDEN);
     let (_, list) = carol.get("/api/rigs/sim-1/slots").await;
     assert_eq!(list.as_array().unwrap().len(), 2, "{list}");
