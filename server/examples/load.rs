@@ -12,9 +12,10 @@
 use futures_util::StreamExt;
 use rt_loop::daq::sim::SimDaq;
 use serde_json::{json, Value};
-use server::rigs::rt_rig::RtRig;
-use server::rigs::{RigSpec, Rigs};
-use server::state::{AppState, Config};
+use server::http::state::AppState;
+use server::lab::rigs::rt_rig::RtRig;
+use server::lab::rigs::{RigSpec, Rigs};
+use server::lab::Config;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -73,26 +74,31 @@ fn start_server(
             let setup = async {
                 let pool = server::db::open(&db_path).await?;
                 let mut tokens = Vec::new();
-                let inst = server::users::create_user(
+                let inst = server::lab::accounts::users::create_user(
                     &pool,
                     "carol",
                     "instructor-pw",
-                    server::auth::Role::Admin,
+                    server::lab::accounts::Role::Admin,
                 )
                 .await?;
-                let (_, itok) = server::auth::issue_credential(&pool, inst, "token", None).await?;
+                let (_, itok) = server::lab::accounts::credentials::issue_credential(
+                    &pool, inst, "token", None,
+                )
+                .await?;
                 for i in 0..students {
-                    let id = server::users::create_user(
+                    let id = server::lab::accounts::users::create_user(
                         &pool,
                         &format!("s{i}"),
                         "student-pw",
-                        server::auth::Role::Student,
+                        server::lab::accounts::Role::Student,
                     )
                     .await?;
                     tokens.push(
-                        server::auth::issue_credential(&pool, id, "token", None)
-                            .await?
-                            .1,
+                        server::lab::accounts::credentials::issue_credential(
+                            &pool, id, "token", None,
+                        )
+                        .await?
+                        .1,
                     );
                 }
                 let params = rt_loop::RigParams::default();
@@ -119,7 +125,7 @@ fn start_server(
                     ..Config::default()
                 };
                 let st = AppState::new(pool, config, rigs);
-                server::rigs::worker::spawn_all(&st);
+                server::lab::jobs::rig_worker::spawn_all(&st.lab);
                 let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
                 let addr = listener.local_addr()?.to_string();
                 anyhow::Ok((listener, st, addr, itok, tokens))
@@ -127,7 +133,7 @@ fn start_server(
             match setup.await {
                 Ok((listener, st, addr, itok, tokens)) => {
                     let _ = tx.send(Ok((addr, itok, tokens)));
-                    let _ = axum::serve(listener, server::app::router(st)).await;
+                    let _ = axum::serve(listener, server::http::router(st)).await;
                 }
                 Err(e) => {
                     let _ = tx.send(Err(e));

@@ -2,7 +2,7 @@
 
 use rt_loop::recording::{Recording, Sidecar};
 use rt_loop::sim::Disturbance;
-use server::grading::metrics::{compute, LqrWeights, MetricContext, MetricSettings, QMatrix};
+use server::lab::grading::metrics::{compute, LqrWeights, MetricContext, MetricSettings, QMatrix};
 use std::f64::consts::PI;
 
 const DT: f64 = 0.0005;

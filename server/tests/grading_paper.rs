@@ -6,7 +6,7 @@ use rt_loop::recording::Recording;
 use rt_loop::reference::Reference;
 use rt_loop::sim::{simulate, Experiment};
 use rt_loop::RigParams;
-use server::grading::metrics::{compute, MetricContext, MetricSettings, QMatrix};
+use server::lab::grading::metrics::{compute, MetricContext, MetricSettings, QMatrix};
 use std::path::PathBuf;
 
 const GANTRY_K: [f64; 5] = [134.67, 45.15, -55.60, 4.09, -146.18];
@@ -138,13 +138,13 @@ fn lqr_state_is_the_controllers_augmented_state() {
 fn reference_rig_recordings_are_graded() {
     let data = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/data");
     let rec = Recording::read(&data.join("gantry_square_p6.csv")).unwrap();
-    let report = server::grading::grade_recording(&rec, None, &RigParams::default()).unwrap();
+    let report = server::lab::grading::grade_recording(&rec, None, &RigParams::default()).unwrap();
     let m = &report.metrics;
     assert_eq!(m.steps.len(), 4, "0, 3, 6, 9 s");
     assert!(m.pendulum_max_dev_rad.unwrap() < 0.05);
     assert!(report.score.is_none());
     let rec = Recording::read(&data.join("inverted_square_p4.csv")).unwrap();
-    let m = server::grading::grade_recording(&rec, None, &RigParams::default())
+    let m = server::lab::grading::grade_recording(&rec, None, &RigParams::default())
         .unwrap()
         .metrics;
     assert_eq!(m.pendulum_reference, "up");

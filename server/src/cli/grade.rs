@@ -9,9 +9,9 @@
 //! - `grade --bench N --assignment A.toml [--json]`: grades N generated submissions
 //!   and reports the throughput.
 
-use crate::grading::assignment::Assignment;
-use crate::grading::batch::{self, BatchRow, ControllerSubmission, Loaded};
-use crate::grading::{grade_recording, Report};
+use crate::lab::grading::assignment::Assignment;
+use crate::lab::grading::batch::{self, BatchRow, ControllerSubmission, Loaded};
+use crate::lab::grading::{grade_recording, Report};
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 use rt_loop::configuration::Configuration;

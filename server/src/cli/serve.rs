@@ -5,10 +5,11 @@
 //! plus any `--sim-effect`) and serves the API and the web UI.
 
 use super::sim_effect::{per_rig, SimEffect};
-use crate::rigs::driver::{EmulatedRig, RigDriver};
-use crate::rigs::rt_rig::RtRig;
-use crate::rigs::{RigSpec, Rigs};
-use crate::state::{AppState, Config};
+use crate::http::state::AppState;
+use crate::lab::rigs::driver::{EmulatedRig, RigDriver};
+use crate::lab::rigs::rt_rig::RtRig;
+use crate::lab::rigs::{RigSpec, Rigs};
+use crate::lab::Config;
 use anyhow::Context;
 use rt_loop::daq::serial::{SerialConfig, SerialDaq};
 use rt_loop::daq::sim::SimDaq;
@@ -121,7 +122,7 @@ fn rig_specs(args: &Args, params: &RigParams) -> anyhow::Result<Vec<RigSpec>> {
         let (name, dev) = s
             .split_once('=')
             .with_context(|| format!("--rig-serial `{s}`: expected NAME=DEVICE"))?;
-        crate::users::validate_name("--rig-serial", name)
+        crate::lab::accounts::users::validate_name("--rig-serial", name)
             .map_err(|e| anyhow::anyhow!("--rig-serial `{s}`: name {}", e.reason))?;
         if name == "virtual" || specs.iter().any(|r| r.name == name) {
             anyhow::bail!("--rig-serial `{s}`: the name `{name}` is taken");
@@ -146,7 +147,7 @@ async fn serve(args: Args) -> anyhow::Result<()> {
     let pool = crate::db::open(&args.db)
         .await
         .with_context(|| format!("opening the database {}", args.db.display()))?;
-    let interrupted = crate::jobs::store::interrupt_running(&pool).await?;
+    let interrupted = crate::lab::jobs::store::interrupt_running(&pool).await?;
     if interrupted > 0 {
         tracing::warn!(
             "{interrupted} job(s) were running when the server stopped: marked interrupted"
@@ -164,15 +165,15 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         ..Config::default()
     };
     let state = AppState::new(pool, config, rigs);
-    crate::rigs::worker::spawn_all(&state);
-    crate::jobs::runner::resume_virtual(&state).await?;
+    crate::lab::jobs::rig_worker::spawn_all(&state.lab);
+    crate::lab::jobs::runner::resume_virtual(&state.lab).await?;
     let listener = tokio::net::TcpListener::bind(&args.bind)
         .await
         .with_context(|| format!("binding {}", args.bind))?;
     let addr = listener.local_addr()?;
     println!("listening on http://{addr}");
     std::io::stdout().flush()?;
-    axum::serve(listener, crate::app::router(state))
+    axum::serve(listener, crate::http::router(state))
         .with_graceful_shutdown(async {
             let _ = tokio::signal::ctrl_c().await;
         })

@@ -1,7 +1,8 @@
 //! `cartpole-lab user add --role instructor --name NAME --password-stdin [--db FILE]`:
 //! create an account and print a bearer API token for it.
 
-use crate::auth::{issue_credential, Role};
+use crate::lab::accounts::credentials::issue_credential;
+use crate::lab::accounts::Role;
 use anyhow::Context;
 use std::io::BufRead;
 use std::path::PathBuf;
@@ -62,7 +63,7 @@ fn add(a: AddArgs) -> anyhow::Result<()> {
             let pool = crate::db::open(&a.db)
                 .await
                 .with_context(|| format!("opening the database {}", a.db.display()))?;
-            let id = crate::users::create_user(&pool, &a.name, &password, a.role)
+            let id = crate::lab::accounts::users::create_user(&pool, &a.name, &password, a.role)
                 .await
                 .map_err(|e| {
                     anyhow::anyhow!(

@@ -4,10 +4,10 @@
 //! its summary, and the signals for an interactive before/after plot.
 
 use super::{diagnose, Options, Traces};
-use crate::auth::CurrentUser;
-use crate::error::{ApiError, ApiResult};
-use crate::jobs::{access, store};
-use crate::state::AppState;
+use crate::http::state::AppState;
+use crate::lab::accounts::CurrentUser;
+use crate::lab::error::{ApiError, ApiResult};
+use crate::lab::jobs::{access, store};
 use axum::body::Bytes;
 use axum::extract::{Path, State};
 use axum::routing::post;
@@ -44,7 +44,7 @@ pub async fn diagnose_job(
     let req: Request = if body.iter().all(|b| b.is_ascii_whitespace()) {
         Request::default()
     } else {
-        crate::error::parse_json(&body)?
+        crate::http::error::parse_json(&body)?
     };
     let mut opts = Options::default();
     if let Some(f) = req.train_fraction {

@@ -1,0 +1,237 @@
+//! Courses: an instructor's group of students, enrolment one by one or from a CSV
+//! roster. A course decides who an instructor may see and who may book its slots.
+
+use crate::db;
+use crate::lab::accounts::users::{
+    create_user, user_id_by_name, validate_name, validate_password, User,
+};
+use crate::lab::accounts::{CurrentUser, Role};
+use crate::lab::error::{ApiError, ApiResult};
+use serde::Serialize;
+use sqlx::SqlitePool;
+
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct Course {
+    pub id: i64,
+    pub name: String,
+    pub instructor: UserRef,
+    pub members: Vec<User>,
+}
+
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct UserRef {
+    pub id: i64,
+    pub name: String,
+}
+
+pub async fn course_json(db: &SqlitePool, id: i64) -> ApiResult<Course> {
+    let row: Option<(i64, String, i64, String)> = sqlx::query_as(
+        "SELECT c.id, c.name, u.id, u.name FROM courses c JOIN users u ON u.id = c.instructor_id WHERE c.id = ?",
+    )
+    .bind(id)
+    .fetch_optional(db)
+    .await?;
+    let (id, name, iid, iname) = row.ok_or_else(|| ApiError::not_found("course"))?;
+    let members = sqlx::query_as(
+        "SELECT u.id, u.name, u.role, u.created_at FROM course_members m JOIN users u ON u.id = m.user_id
+         WHERE m.course_id = ? ORDER BY u.name",
+    )
+    .bind(id)
+    .fetch_all(db)
+    .await?;
+    Ok(Course {
+        id,
+        name,
+        instructor: UserRef {
+            id: iid,
+            name: iname,
+        },
+        members,
+    })
+}
+
+/// The course, if `user` may see it (member, its instructor, admin); else 404.
+pub async fn visible_course(db: &SqlitePool, user: &CurrentUser, id: i64) -> ApiResult<Course> {
+    let c = course_json(db, id).await?;
+    if user.is_admin() || c.instructor.id == user.id || c.members.iter().any(|m| m.id == user.id) {
+        Ok(c)
+    } else {
+        Err(ApiError::not_found("course"))
+    }
+}
+
+/// The course, if `user` may manage it (its instructor, admin); else 404/403.
+pub async fn managed_course(db: &SqlitePool, user: &CurrentUser, id: i64) -> ApiResult<Course> {
+    let c = visible_course(db, user, id).await?;
+    if user.is_admin() || c.instructor.id == user.id {
+        Ok(c)
+    } else {
+        Err(ApiError::forbidden(
+            "only the course's instructor or an admin manages it",
+        ))
+    }
+}
+
+/// True if `instructor` teaches a course that `student` is in.
+pub async fn teaches(db: &SqlitePool, instructor: i64, student: i64) -> ApiResult<bool> {
+    let n: i64 = sqlx::query_scalar(
+        "SELECT COUNT(*) FROM course_members m JOIN courses c ON c.id = m.course_id
+         WHERE c.instructor_id = ? AND m.user_id = ?",
+    )
+    .bind(instructor)
+    .bind(student)
+    .fetch_one(db)
+    .await?;
+    Ok(n > 0)
+}
+
+pub async fn is_member(db: &SqlitePool, course: i64, user: i64) -> ApiResult<bool> {
+    let n: i64 = sqlx::query_scalar(
+        "SELECT COUNT(*) FROM course_members WHERE course_id = ? AND user_id = ?",
+    )
+    .bind(course)
+    .bind(user)
+    .fetch_one(db)
+    .await?;
+    Ok(n > 0)
+}
+
+/// Create a course taught by `instructor`; returns its id.
+pub async fn create(db: &SqlitePool, instructor: i64, name: &str) -> ApiResult<i64> {
+    let name = name.trim();
+    if name.is_empty() || name.len() > 200 {
+        return Err(ApiError::validation("name", "must be 1 to 200 characters"));
+    }
+    let id = sqlx::query("INSERT INTO courses (name, instructor_id, created_at) VALUES (?, ?, ?)")
+        .bind(name)
+        .bind(instructor)
+        .bind(db::now())
+        .execute(db)
+        .await?
+        .last_insert_rowid();
+    Ok(id)
+}
+
+/// The courses `user` sees: all for an admin, else those they teach or are in.
+pub async fn list_visible(db: &SqlitePool, user: &CurrentUser) -> ApiResult<Vec<Course>> {
+    let ids: Vec<i64> = sqlx::query_scalar(
+        "SELECT c.id FROM courses c WHERE ?2 OR c.instructor_id = ?1
+            OR EXISTS (SELECT 1 FROM course_members m WHERE m.course_id = c.id AND m.user_id = ?1)
+         ORDER BY c.id",
+    )
+    .bind(user.id)
+    .bind(user.is_admin())
+    .fetch_all(db)
+    .await?;
+    let mut out = Vec::with_capacity(ids.len());
+    for id in ids {
+        out.push(course_json(db, id).await?);
+    }
+    Ok(out)
+}
+
+pub async fn enrol(db: &SqlitePool, course: i64, user: i64) -> ApiResult<()> {
+    sqlx::query("INSERT OR IGNORE INTO course_members (course_id, user_id) VALUES (?, ?)")
+        .bind(course)
+        .bind(user)
+        .execute(db)
+        .await?;
+    Ok(())
+}
+
+/// Enrol the existing student called `name` (the request's field `user`).
+pub async fn add_member(db: &SqlitePool, course: i64, name: &str) -> ApiResult<()> {
+    let (uid, role) = user_id_by_name(db, name)
+        .await?
+        .ok_or_else(|| ApiError::validation("user", "no such user"))?;
+    if role != Role::Student {
+        return Err(ApiError::validation("user", "only students are enrolled"));
+    }
+    enrol(db, course, uid).await
+}
+
+#[derive(Serialize, utoipa::ToSchema)]
+pub struct RosterResult {
+    pub created: Vec<String>,
+    pub enrolled: Vec<String>,
+    pub course: Course,
+}
+
+/// Parse and check a `name,password` roster; the error names the line.
+fn parse_roster(text: &str) -> ApiResult<Vec<(String, String)>> {
+    let mut rdr = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
+    let headers = rdr
+        .headers()
+        .map_err(|e| ApiError::validation("roster line 1", format!("cannot read the header: {e}")))?
+        .clone();
+    let col = |n: &str| headers.iter().position(|h| h.eq_ignore_ascii_case(n));
+    let (Some(iname), Some(ipw)) = (col("name"), col("password")) else {
+        return Err(ApiError::validation(
+            "roster line 1",
+            "the header must name `name` and `password`",
+        ));
+    };
+    let mut rows = Vec::new();
+    for (i, rec) in rdr.records().enumerate() {
+        let line = i + 2;
+        let field = format!("roster line {line}");
+        let rec = rec.map_err(|e| ApiError::validation(&field, format!("malformed row: {e}")))?;
+        let name = rec.get(iname).unwrap_or("").to_string();
+        let pw = rec.get(ipw).unwrap_or("").to_string();
+        validate_name(&field, &name)
+            .map_err(|e| ApiError::validation(&field, format!("name: {}", e.reason)))?;
+        validate_password(&field, &pw)
+            .map_err(|e| ApiError::validation(&field, format!("password: {}", e.reason)))?;
+        if rows.iter().any(|(n, _): &(String, String)| *n == name) {
+            return Err(ApiError::validation(
+                &field,
+                format!("`{name}` appears twice"),
+            ));
+        }
+        rows.push((name, pw));
+    }
+    if rows.is_empty() {
+        return Err(ApiError::validation("roster", "no students in the roster"));
+    }
+    Ok(rows)
+}
+
+/// Import a `name,password` roster into a course: every row is checked (against
+/// the database too) before any account is created; existing students are enrolled.
+pub async fn import_roster(db: &SqlitePool, id: i64, text: &str) -> ApiResult<RosterResult> {
+    let rows = parse_roster(text)?;
+    // Check every row against the database before creating anything.
+    let mut existing = Vec::new();
+    for (i, (name, _)) in rows.iter().enumerate() {
+        let found = user_id_by_name(db, name).await?;
+        if let Some((_, role)) = found {
+            if role != Role::Student {
+                return Err(ApiError::validation(
+                    format!("roster line {}", i + 2),
+                    format!("`{name}` is an existing {} account", role.as_str()),
+                ));
+            }
+        }
+        existing.push(found.map(|(uid, _)| uid));
+    }
+    let mut created = Vec::new();
+    let mut enrolled = Vec::new();
+    for ((name, pw), found) in rows.iter().zip(existing) {
+        let uid = match found {
+            Some(uid) => uid,
+            None => {
+                created.push(name.clone());
+                create_user(db, name, pw, Role::Student).await?
+            }
+        };
+        enrol(db, id, uid).await?;
+        enrolled.push(name.clone());
+    }
+    Ok(RosterResult {
+        created,
+        enrolled,
+        course: course_json(db, id).await?,
+    })
+}

@@ -1,0 +1,75 @@
+//! Assignments and automated grading (issue 6): the metrics of a recording, the
+//! assignment that says which metrics count and how, the scores, and grading a
+//! folder of controller submissions on the virtual model.
+
+pub mod assignment;
+pub mod batch;
+pub mod gradebook;
+pub mod metrics;
+pub mod score;
+pub mod store;
+
+use assignment::Assignment;
+use metrics::{MetricContext, MetricSettings, Metrics, StopInfo};
+use rt_loop::recording::Recording;
+use rt_loop::RigParams;
+use score::Score;
+use serde::{Deserialize, Serialize};
+
+/// What grading a recording produces: the metrics, and the score when an
+/// assignment was given.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    pub metrics: Metrics,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub score: Option<Score>,
+}
+
+/// The metric context of an assignment (or the defaults) on a rig.
+pub fn context(
+    a: Option<&Assignment>,
+    params: &RigParams,
+    stop: Option<StopInfo>,
+) -> MetricContext {
+    MetricContext {
+        settings: a.map_or_else(MetricSettings::default, |a| a.metrics.clone()),
+        force_limit_n: Some(params.force_limit_n),
+        disturbance: a.and_then(|a| a.disturbance.clone()),
+        stop,
+    }
+}
+
+/// Grade a recording: its metrics (settings from the assignment, if any) and score.
+pub fn grade_recording(
+    rec: &Recording,
+    a: Option<&Assignment>,
+    params: &RigParams,
+) -> Result<Report, String> {
+    grade_run(rec, a, params, None)
+}
+
+/// Grade a recording whose supervisor stop is known from elsewhere (a job's row);
+/// `stop = None` reads it from the sidecar.
+pub fn grade_run(
+    rec: &Recording,
+    a: Option<&Assignment>,
+    params: &RigParams,
+    stop: Option<StopInfo>,
+) -> Result<Report, String> {
+    if let Some(a) = a {
+        if a.configuration != rec.meta.configuration {
+            return Err(format!(
+                "the recording is a {} run and the assignment asks for {}",
+                rec.meta.configuration.name(),
+                a.configuration.name()
+            ));
+        }
+    }
+    let params = rec
+        .meta
+        .declared_params(params)
+        .map_err(|e| e.to_string())?;
+    let metrics = metrics::compute(rec, &context(a, &params, stop))?;
+    let score = a.map(|a| score::score(a, &metrics));
+    Ok(Report { metrics, score })
+}

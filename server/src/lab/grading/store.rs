@@ -1,0 +1,439 @@
+//! Assignments, attempts and grades in SQLite (migrations/0002_grading.sql).
+
+use super::assignment::Assignment;
+use super::gradebook::{GradedAttempt, Policy};
+use super::score::Score;
+use super::Report;
+use crate::db;
+use crate::lab::error::{ApiError, ApiResult};
+use serde::Serialize;
+use sqlx::SqlitePool;
+
+/// An assignment with its current version's spec.
+#[derive(Debug, Clone)]
+pub struct AssignmentRow {
+    pub id: i64,
+    pub course_id: i64,
+    pub created_by: i64,
+    pub version: i64,
+    pub policy: Policy,
+    pub created_at: String,
+    pub spec: Assignment,
+}
+
+/// One version of an assignment.
+#[derive(Debug, Clone, Serialize, sqlx::FromRow)]
+pub struct VersionRow {
+    pub version: i64,
+    pub created_at: String,
+    pub created_by: String,
+}
+
+fn spec_from(json: &str) -> ApiResult<Assignment> {
+    Assignment::from_json(json).map_err(ApiError::internal)
+}
+
+fn to_json<T: Serialize>(v: &T) -> ApiResult<String> {
+    serde_json::to_string(v).map_err(ApiError::internal)
+}
+
+/// Create an assignment (version 1) in a course.
+pub async fn insert(
+    pool: &SqlitePool,
+    course_id: i64,
+    user_id: i64,
+    spec: &Assignment,
+    policy: Policy,
+) -> ApiResult<i64> {
+    let now = db::now();
+    let mut tx = pool.begin().await?;
+    let id: i64 = sqlx::query_scalar(
+        "INSERT INTO assignments (course_id, created_by, current_version, gradebook, created_at)
+         VALUES (?, ?, 1, ?, ?) RETURNING id",
+    )
+    .bind(course_id)
+    .bind(user_id)
+    .bind(policy.as_str())
+    .bind(&now)
+    .fetch_one(&mut *tx)
+    .await?;
+    sqlx::query(
+        "INSERT INTO assignment_versions (assignment_id, version, spec_json, created_by, created_at)
+         VALUES (?, 1, ?, ?, ?)",
+    )
+    .bind(id)
+    .bind(to_json(spec)?)
+    .bind(user_id)
+    .bind(&now)
+    .execute(&mut *tx)
+    .await?;
+    tx.commit().await?;
+    Ok(id)
+}
+
+/// Add a version (the new current one); returns its number.
+pub async fn add_version(
+    pool: &SqlitePool,
+    id: i64,
+    user_id: i64,
+    spec: &Assignment,
+) -> ApiResult<i64> {
+    let mut tx = pool.begin().await?;
+    let v: i64 = sqlx::query_scalar(
+        "UPDATE assignments SET current_version = current_version + 1 WHERE id = ?
+         RETURNING current_version",
+    )
+    .bind(id)
+    .fetch_one(&mut *tx)
+    .await?;
+    sqlx::query(
+        "INSERT INTO assignment_versions (assignment_id, version, spec_json, created_by, created_at)
+         VALUES (?, ?, ?, ?, ?)",
+    )
+    .bind(id)
+    .bind(v)
+    .bind(to_json(spec)?)
+    .bind(user_id)
+    .bind(db::now())
+    .execute(&mut *tx)
+    .await?;
+    tx.commit().await?;
+    Ok(v)
+}
+
+pub async fn set_policy(pool: &SqlitePool, id: i64, policy: Policy) -> ApiResult<()> {
+    sqlx::query("UPDATE assignments SET gradebook = ? WHERE id = ?")
+        .bind(policy.as_str())
+        .bind(id)
+        .execute(pool)
+        .await?;
+    Ok(())
+}
+
+type Head = (i64, i64, i64, i64, String, String, String);
+
+const HEAD: &str = "SELECT a.id, a.course_id, a.created_by, a.current_version, a.gradebook, a.created_at, v.spec_json
+    FROM assignments a JOIN assignment_versions v
+      ON v.assignment_id = a.id AND v.version = a.current_version";
+
+fn row(h: Head) -> ApiResult<AssignmentRow> {
+    let (id, course_id, created_by, version, policy, created_at, spec) = h;
+    Ok(AssignmentRow {
+        id,
+        course_id,
+        created_by,
+        version,
+        policy: policy.parse().map_err(ApiError::internal)?,
+        created_at,
+        spec: spec_from(&spec)?,
+    })
+}
+
+pub async fn get(pool: &SqlitePool, id: i64) -> ApiResult<Option<AssignmentRow>> {
+    let h: Option<Head> = sqlx::query_as(&format!("{HEAD} WHERE a.id = ?"))
+        .bind(id)
+        .fetch_optional(pool)
+        .await?;
+    h.map(row).transpose()
+}
+
+pub async fn list_for_course(pool: &SqlitePool, course_id: i64) -> ApiResult<Vec<AssignmentRow>> {
+    let hs: Vec<Head> = sqlx::query_as(&format!("{HEAD} WHERE a.course_id = ? ORDER BY a.id"))
+        .bind(course_id)
+        .fetch_all(pool)
+        .await?;
+    hs.into_iter().map(row).collect()
+}
+
+pub async fn versions(pool: &SqlitePool, id: i64) -> ApiResult<Vec<VersionRow>> {
+    Ok(sqlx::query_as(
+        "SELECT v.version, v.created_at, u.name AS created_by FROM assignment_versions v
+         JOIN users u ON u.id = v.created_by WHERE v.assignment_id = ? ORDER BY v.version",
+    )
+    .bind(id)
+    .fetch_all(pool)
+    .await?)
+}
+
+pub async fn spec_at(pool: &SqlitePool, id: i64, version: i64) -> ApiResult<Assignment> {
+    let s: String = sqlx::query_scalar(
+        "SELECT spec_json FROM assignment_versions WHERE assignment_id = ? AND version = ?",
+    )
+    .bind(id)
+    .bind(version)
+    .fetch_one(pool)
+    .await?;
+    spec_from(&s)
+}
+
+/// Why an attempt was refused.
+pub enum Reserve {
+    Reserved { attempt_id: i64, number: i64 },
+    OverLimit { used: i64 },
+}
+
+/// Reserve the student's next attempt, unless `limit` attempts are used. An attempt
+/// whose job was interrupted (server restart, rig offline) is not the student's
+/// doing and does not count. Check and insert are one statement, and the number is
+/// unique per student, so concurrent submissions cannot exceed the limit.
+pub async fn reserve_attempt(
+    pool: &SqlitePool,
+    assignment_id: i64,
+    student_id: i64,
+    limit: Option<u32>,
+) -> ApiResult<Reserve> {
+    const USED: &str = "SELECT COUNT(*) FROM attempts t LEFT JOIN jobs j ON j.id = t.job_id
+        WHERE t.assignment_id = ?1 AND t.student_id = ?2
+          AND (j.status IS NULL OR j.status != 'interrupted')";
+    let lim = limit.map_or(i64::MAX, i64::from);
+    let r = sqlx::query_as::<_, (i64, i64)>(&format!(
+        "INSERT INTO attempts (assignment_id, student_id, number, submitted_at)
+         SELECT ?1, ?2, COALESCE((SELECT MAX(number) FROM attempts WHERE assignment_id = ?1 AND student_id = ?2), 0) + 1, ?4
+         WHERE ({USED}) < ?3
+         RETURNING id, number"
+    ))
+    .bind(assignment_id)
+    .bind(student_id)
+    .bind(lim)
+    .bind(db::now())
+    .fetch_optional(pool)
+    .await;
+    match r {
+        Ok(Some((attempt_id, number))) => Ok(Reserve::Reserved { attempt_id, number }),
+        Ok(None) => {
+            let used: i64 = sqlx::query_scalar(USED)
+                .bind(assignment_id)
+                .bind(student_id)
+                .fetch_one(pool)
+                .await?;
+            Ok(Reserve::OverLimit { used })
+        }
+        // Two submissions raced for the same number: the loser is refused as if
+        // over the limit would be wrong; it answers a conflict to retry.
+        Err(sqlx::Error::Database(e)) if e.is_unique_violation() => Err(ApiError::conflict(
+            "another attempt of yours is being submitted at this moment; try again",
+        )),
+        Err(e) => Err(e.into()),
+    }
+}
+
+pub async fn link_job(pool: &SqlitePool, attempt_id: i64, job_id: i64) -> ApiResult<()> {
+    sqlx::query("UPDATE attempts SET job_id = ? WHERE id = ?")
+        .bind(job_id)
+        .bind(attempt_id)
+        .execute(pool)
+        .await?;
+    Ok(())
+}
+
+pub async fn drop_attempt(pool: &SqlitePool, attempt_id: i64) -> ApiResult<()> {
+    sqlx::query("DELETE FROM attempts WHERE id = ? AND job_id IS NULL")
+        .bind(attempt_id)
+        .execute(pool)
+        .await?;
+    Ok(())
+}
+
+/// Attempts (of an assignment) whose job has ended and that have no grade yet.
+pub async fn ungraded(pool: &SqlitePool, assignment_id: i64) -> ApiResult<Vec<i64>> {
+    Ok(sqlx::query_scalar(
+        "SELECT t.id FROM attempts t JOIN jobs j ON j.id = t.job_id
+         WHERE t.assignment_id = ? AND j.status IN ('done', 'failed', 'cancelled', 'interrupted')
+           AND NOT EXISTS (SELECT 1 FROM grades g WHERE g.attempt_id = t.id)
+         ORDER BY t.id",
+    )
+    .bind(assignment_id)
+    .fetch_all(pool)
+    .await?)
+}
+
+/// Every attempt of an assignment whose job has ended (for re-grading).
+pub async fn finished(pool: &SqlitePool, assignment_id: i64) -> ApiResult<Vec<i64>> {
+    Ok(sqlx::query_scalar(
+        "SELECT t.id FROM attempts t JOIN jobs j ON j.id = t.job_id
+         WHERE t.assignment_id = ? AND j.status IN ('done', 'failed', 'cancelled', 'interrupted')
+         ORDER BY t.id",
+    )
+    .bind(assignment_id)
+    .fetch_all(pool)
+    .await?)
+}
+
+/// What grading an attempt produced.
+pub struct NewGrade {
+    pub version: i64,
+    pub report: Option<Report>,
+    pub error: Option<String>,
+    pub note: Option<String>,
+}
+
+/// Store a grade. With `first`, only if the attempt has none yet (the automatic
+/// grading on finish and the catch-up may meet); returns whether a row was added.
+pub async fn insert_grade(
+    pool: &SqlitePool,
+    attempt_id: i64,
+    g: NewGrade,
+    first: bool,
+) -> ApiResult<bool> {
+    let (total, metrics, score) = match &g.report {
+        Some(r) => (
+            r.score.as_ref().map(|s| s.total),
+            Some(to_json(&r.metrics)?),
+            r.score.as_ref().map(to_json).transpose()?,
+        ),
+        None => (None, None, None),
+    };
+    let r = sqlx::query(
+        "INSERT INTO grades (attempt_id, version, total, metrics_json, score_json, error, note, graded_at)
+         SELECT ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8
+         WHERE ?9 = 0 OR NOT EXISTS (SELECT 1 FROM grades WHERE attempt_id = ?1)",
+    )
+    .bind(attempt_id)
+    .bind(g.version)
+    .bind(total)
+    .bind(metrics)
+    .bind(score)
+    .bind(g.error)
+    .bind(g.note)
+    .bind(db::now())
+    .bind(first)
+    .execute(pool)
+    .await?;
+    Ok(r.rows_affected() == 1)
+}
+
+/// An attempt with its job's status.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct AttemptRow {
+    pub id: i64,
+    pub assignment_id: i64,
+    pub student_id: i64,
+    pub student: String,
+    pub number: i64,
+    pub job_id: Option<i64>,
+    pub job_status: Option<String>,
+    pub submitted_at: String,
+}
+
+const ATTEMPTS: &str =
+    "SELECT t.id, t.assignment_id, t.student_id, u.name AS student, t.number, t.job_id,
+    j.status AS job_status, t.submitted_at
+    FROM attempts t JOIN users u ON u.id = t.student_id LEFT JOIN jobs j ON j.id = t.job_id";
+
+pub async fn attempt(pool: &SqlitePool, id: i64) -> ApiResult<Option<AttemptRow>> {
+    Ok(sqlx::query_as(&format!("{ATTEMPTS} WHERE t.id = ?"))
+        .bind(id)
+        .fetch_optional(pool)
+        .await?)
+}
+
+/// Attempts of an assignment, of one student or all, in submission order.
+pub async fn attempts(
+    pool: &SqlitePool,
+    assignment_id: i64,
+    student: Option<i64>,
+) -> ApiResult<Vec<AttemptRow>> {
+    Ok(sqlx::query_as(&format!(
+        "{ATTEMPTS} WHERE t.assignment_id = ?1 AND (?2 IS NULL OR t.student_id = ?2) ORDER BY t.id"
+    ))
+    .bind(assignment_id)
+    .bind(student)
+    .fetch_all(pool)
+    .await?)
+}
+
+/// A stored grade.
+#[derive(Debug, Clone, Serialize)]
+pub struct GradeRow {
+    pub id: i64,
+    pub version: i64,
+    pub total: Option<f64>,
+    pub metrics: Option<serde_json::Value>,
+    pub score: Option<Score>,
+    pub error: Option<String>,
+    pub note: Option<String>,
+    pub graded_at: String,
+}
+
+type GradeTuple = (
+    i64,
+    i64,
+    Option<f64>,
+    Option<String>,
+    Option<String>,
+    Option<String>,
+    Option<String>,
+    String,
+);
+
+/// Every grade of an attempt, oldest first (the last is current).
+pub async fn grades(pool: &SqlitePool, attempt_id: i64) -> ApiResult<Vec<GradeRow>> {
+    let rows: Vec<GradeTuple> = sqlx::query_as(
+        "SELECT id, version, total, metrics_json, score_json, error, note, graded_at
+         FROM grades WHERE attempt_id = ? ORDER BY id",
+    )
+    .bind(attempt_id)
+    .fetch_all(pool)
+    .await?;
+    rows.into_iter()
+        .map(|(id, version, total, m, s, error, note, graded_at)| {
+            Ok(GradeRow {
+                id,
+                version,
+                total,
+                metrics: m
+                    .map(|m| serde_json::from_str(&m))
+                    .transpose()
+                    .map_err(ApiError::internal)?,
+                score: s
+                    .map(|s| serde_json::from_str(&s))
+                    .transpose()
+                    .map_err(ApiError::internal)?,
+                error,
+                note,
+                graded_at,
+            })
+        })
+        .collect()
+}
+
+/// The current grade of each attempt of an assignment, for the gradebook.
+pub async fn gradebook_attempts(
+    pool: &SqlitePool,
+    assignment_id: i64,
+    student: Option<i64>,
+) -> ApiResult<Vec<GradedAttempt>> {
+    Ok(sqlx::query_as::<_, GradedAttempt>(
+        "SELECT t.student_id, t.number, t.job_id, g.total, g.version, g.graded_at
+         FROM attempts t
+         LEFT JOIN grades g ON g.id = (SELECT MAX(id) FROM grades WHERE attempt_id = t.id)
+         WHERE t.assignment_id = ?1 AND (?2 IS NULL OR t.student_id = ?2)
+         ORDER BY t.id",
+    )
+    .bind(assignment_id)
+    .bind(student)
+    .fetch_all(pool)
+    .await?)
+}
+
+/// The students of a course (id, name), by name.
+pub async fn students(pool: &SqlitePool, course_id: i64) -> ApiResult<Vec<(i64, String)>> {
+    Ok(sqlx::query_as(
+        "SELECT u.id, u.name FROM course_members m JOIN users u ON u.id = m.user_id
+         WHERE m.course_id = ? AND u.role = 'student' ORDER BY u.name",
+    )
+    .bind(course_id)
+    .fetch_all(pool)
+    .await?)
+}
+
+/// The courses a student is in (ids).
+pub async fn courses_of(pool: &SqlitePool, student_id: i64) -> ApiResult<Vec<(i64, i64)>> {
+    Ok(sqlx::query_as(
+        "SELECT c.id, c.instructor_id FROM course_members m JOIN courses c ON c.id = m.course_id
+         WHERE m.user_id = ? ORDER BY c.id",
+    )
+    .bind(student_id)
+    .fetch_all(pool)
+    .await?)
+}

@@ -1,0 +1,114 @@
+//! Virtual jobs: computed by the rt-loop's simulator on the bounded blocking pool
+//! (they never wait for a rig), stored, then replayed to live viewers in real time.
+
+use super::store::{self, Outcome, Stopped};
+use super::{experiment, frames, metrics};
+use crate::lab::error::{ApiError, ApiResult};
+use crate::lab::live::Frame;
+use crate::lab::Lab;
+use rt_loop::sim::simulate;
+use rt_loop::{Configuration, RigParams};
+use std::time::{Duration, Instant};
+
+/// The virtual target's model: the seed paper's rig (Tables I-III).
+pub fn virtual_params() -> RigParams {
+    RigParams::default()
+}
+
+/// Run a queued virtual job in the background.
+pub fn spawn_virtual(lab: Lab, id: i64) {
+    tokio::spawn(async move {
+        if let Err(e) = run_virtual(&lab, id).await {
+            tracing::error!("virtual job {id}: {e}");
+            let _ = store::finish(
+                &lab.db,
+                id,
+                Outcome {
+                    status: "failed",
+                    error: Some(e.reason.clone()),
+                    ..Default::default()
+                },
+            )
+            .await;
+            lab.live.close(id);
+        }
+    });
+}
+
+async fn run_virtual(lab: &Lab, id: i64) -> ApiResult<()> {
+    let permit = lab
+        .virtual_pool
+        .clone()
+        .acquire_owned()
+        .await
+        .map_err(ApiError::internal)?;
+    if !store::mark_running(&lab.db, id).await? {
+        return Ok(()); // cancelled while queued
+    }
+    let live = lab.live.open(id);
+    let job = store::get(&lab.db, id)
+        .await?
+        .ok_or_else(|| ApiError::internal("job vanished"))?;
+    let req = job.request()?;
+    let configuration: Configuration = job.configuration.parse().map_err(ApiError::internal)?;
+    let reference = serde_json::from_value(req["reference"].clone()).map_err(ApiError::internal)?;
+    let params = virtual_params();
+    let mut exp = experiment::build(
+        &params,
+        configuration,
+        job.gains()?,
+        reference,
+        job.duration_s,
+    );
+    if let Some(d) = req.get("disturbances").filter(|d| !d.is_null()) {
+        exp.disturbances = serde_json::from_value(d.clone()).map_err(ApiError::internal)?;
+    }
+    let t0 = Instant::now();
+    let res = tokio::task::spawn_blocking(move || simulate(&exp))
+        .await
+        .map_err(ApiError::internal)?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    drop(permit);
+    let rec = res.recording;
+    let m = metrics::compute(&rec, configuration, params.force_limit_n, res.stop_hits);
+    let telemetry = serde_json::json!({
+        "backend": "virtual", "wall_s": wall_s,
+        "realtime_factor": if wall_s > 0.0 { rec.duration() / wall_s } else { 0.0 },
+    });
+    store::finish(
+        &lab.db,
+        id,
+        Outcome {
+            status: "done",
+            stopped: res.stopped.map(|(t, reason)| Stopped::new(t, &reason)),
+            metrics: Some(m),
+            telemetry: Some(telemetry),
+            error: None,
+            recording: Some(&rec),
+        },
+    )
+    .await?;
+    // Replay at 100 Hz in real time for the viewers, from the run's start.
+    let start = tokio::time::Instant::now();
+    for i in frames::indices(&rec) {
+        let t = rec.t[i];
+        tokio::time::sleep_until(start + Duration::from_secs_f64(t)).await;
+        let r = rec.r.as_ref().map_or(0.0, |r| r[i]);
+        live.publish(Frame::new(t, rec.x[i], rec.theta[i], rec.u[i], r));
+    }
+    lab.live.close(id);
+    Ok(())
+}
+
+/// After a restart: queued virtual jobs run again, oldest first.
+pub async fn resume_virtual(lab: &Lab) -> ApiResult<()> {
+    let ids: Vec<i64> = sqlx::query_scalar(
+        "SELECT id FROM jobs WHERE target = 'virtual' AND status = 'queued' ORDER BY id",
+    )
+    .fetch_all(&lab.db)
+    .await?;
+    for id in ids {
+        spawn_virtual(lab.clone(), id);
+    }
+    Ok(())
+}

@@ -1,0 +1,162 @@
+//! A rig driven by the rt-loop's 2 kHz real-time loop (`rt_loop::rt::RigHandle`)
+//! over a DAQ backend: the in-process simulated DAQ (`SimDaq`) or the serial
+//! interface board. The supervisor's limits are the lab's (soft limit, fall limit).
+
+use super::driver::Stopped;
+use super::driver::{DriverEvent, RigDriver, Sample};
+use crate::lab::limits::{FALL_LIMIT_RAD, MAX_DURATION_S, SOFT_LIMIT_M};
+use rt_loop::daq::Daq;
+use rt_loop::rt::{
+    HomingConfig, LoopConfig, RigEvent, RigHandle, RunSpec, StopReason, SupervisorConfig,
+};
+use rt_loop::sim::Experiment;
+use rt_loop::RigParams;
+use std::time::{Duration, Instant};
+
+/// The lab's supervisor limits for every run on a rig.
+pub fn supervisor() -> SupervisorConfig {
+    SupervisorConfig {
+        soft_limit_m: SOFT_LIMIT_M,
+        fall_limit_rad: FALL_LIMIT_RAD,
+        max_run_s: MAX_DURATION_S + 5.0,
+        ..SupervisorConfig::default()
+    }
+}
+
+/// The loop's settings in the server process: real-time priority if the system
+/// grants it, but no `mlockall` (it would pin the whole server's memory).
+pub fn loop_config() -> LoopConfig {
+    LoopConfig {
+        lock_memory: false,
+        ..LoopConfig::default()
+    }
+}
+
+pub struct RtRig {
+    handle: RigHandle,
+    buf: Vec<rt_loop::rt::Sample>,
+    run: Option<u64>,
+}
+
+impl RtRig {
+    /// Start the loop on `daq`.
+    pub fn spawn(daq: Box<dyn Daq>, params: RigParams) -> Result<Self, String> {
+        let handle = RigHandle::spawn(daq, params, loop_config()).map_err(|e| e.to_string())?;
+        Ok(Self {
+            handle,
+            buf: Vec::with_capacity(4096),
+            run: None,
+        })
+    }
+
+    /// Find the track's zero on the limit switch if the rig needs it (blocking, a
+    /// few seconds). Done before the rig takes jobs.
+    pub fn home_if_needed(&mut self) -> Result<(), String> {
+        if !self.handle.needs_homing() || self.handle.is_homed() {
+            return Ok(());
+        }
+        let cfg = HomingConfig::default();
+        let id = self
+            .handle
+            .home(cfg, SupervisorConfig::default())
+            .map_err(|e| e.to_string())?;
+        let deadline = Instant::now() + Duration::from_secs_f64(cfg.timeout_s + 5.0);
+        while Instant::now() < deadline {
+            self.handle.feed_watchdog();
+            self.buf.clear();
+            self.handle.drain_samples(&mut self.buf);
+            while let Some(ev) = self.handle.poll_event() {
+                if let RigEvent::Finished { run_id, reason, .. } = ev {
+                    if run_id == id {
+                        return match reason {
+                            StopReason::Completed if self.handle.is_homed() => Ok(()),
+                            other => Err(format!("homing failed: {other:?}")),
+                        };
+                    }
+                }
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        self.handle.abort();
+        Err("homing did not finish in time".into())
+    }
+}
+
+impl RigDriver for RtRig {
+    fn start(&mut self, exp: &Experiment) -> Result<(), String> {
+        let id = self
+            .handle
+            .start(RunSpec {
+                experiment: exp.clone(),
+                supervisor: supervisor(),
+            })
+            .map_err(|e| e.to_string())?;
+        self.run = Some(id);
+        Ok(())
+    }
+
+    fn abort(&mut self) {
+        self.handle.abort();
+    }
+
+    fn feed_watchdog(&mut self) {
+        self.handle.feed_watchdog();
+    }
+
+    fn drain_samples(&mut self, out: &mut Vec<Sample>) {
+        self.handle.drain_samples(out);
+    }
+
+    fn poll_event(&mut self) -> Option<DriverEvent> {
+        if !self.handle.is_alive() {
+            return Some(DriverEvent::Fault("the real-time loop stopped".into()));
+        }
+        while let Some(ev) = self.handle.poll_event() {
+            let RigEvent::Finished {
+                run_id,
+                reason,
+                at_s,
+                telemetry,
+                link,
+            } = ev
+            else {
+                continue;
+            };
+            if Some(run_id) != self.run {
+                continue;
+            }
+            self.run = None;
+            let mut tel = serde_json::to_value(telemetry).unwrap_or_default();
+            if let Some(o) = tel.as_object_mut() {
+                o.insert(
+                    "link".into(),
+                    serde_json::to_value(link).unwrap_or_default(),
+                );
+                o.insert("driver".into(), "rt-loop".into());
+            }
+            let stopped = |why: &StopReason| Some(Stopped::new(at_s, why));
+            return Some(match reason {
+                StopReason::Completed => DriverEvent::Finished {
+                    stopped: None,
+                    aborted: false,
+                    telemetry: tel,
+                },
+                StopReason::Aborted => DriverEvent::Finished {
+                    stopped: None,
+                    aborted: true,
+                    telemetry: tel,
+                },
+                StopReason::DaqFault(e) => DriverEvent::Fault(format!("DAQ fault: {e:?}")),
+                StopReason::Shutdown | StopReason::OwnerWatchdog => {
+                    DriverEvent::Fault(format!("{reason:?}"))
+                }
+                other => DriverEvent::Finished {
+                    stopped: stopped(&other),
+                    aborted: false,
+                    telemetry: tel,
+                },
+            });
+        }
+        None
+    }
+}
