@@ -2,8 +2,10 @@
 //! recording and its declared model (REC.json beside REC.csv), located, named, fitted
 //! and checked on held-out data. `--generated N` instead runs the diagnosis over N
 //! generated recordings per experiment type and prints its scores and timing (the
-//! benchmark of issue 8).
+//! benchmark; only in a build with the `generator` feature:
+//! `cargo run --release -p server --features generator -- diagnose --generated 5`).
 
+#[cfg(feature = "generator")]
 use crate::diagnosis::generator::{self, Kind};
 use crate::diagnosis::{diagnose, plot, Options};
 use anyhow::Context;
@@ -35,7 +37,8 @@ pub struct Args {
     #[arg(long, default_value_t = 3)]
     pub max_effects: usize,
     /// Benchmark: diagnose N generated recordings per experiment type and effect
-    /// count (0, 1, 2) and print the scores.
+    /// count (0, 1, 2) and print the scores (needs a build with `--features
+    /// generator`).
     #[arg(long, value_name = "N")]
     pub generated: Option<u64>,
 }
@@ -108,8 +111,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The benchmark's generator is test code, left out of a default build.
+#[cfg(not(feature = "generator"))]
+fn benchmark(_n: u64, _opts: &Options) -> anyhow::Result<()> {
+    anyhow::bail!(
+        "--generated: this build has no recording generator; build with \
+         `cargo build --release -p server --features generator`"
+    )
+}
+
 /// Score the diagnosis over generated recordings: `n` seeds per experiment type
 /// and per number of concealed effects.
+#[cfg(feature = "generator")]
 fn benchmark(n: u64, opts: &Options) -> anyhow::Result<()> {
     let mut scores = Vec::new();
     for kind in Kind::ALL {

@@ -5,9 +5,9 @@
 //! `DIAG_SEEDS=n` runs n seeds per cell (the benchmark mode is
 //! `cartpole-lab diagnose --generated N`).
 
+use diagnosis::generator::{generate, score, summarise, Kind};
+use diagnosis::{diagnose, Options};
 use rt_loop::RigParams;
-use server::diagnosis::generator::{generate, score, summarise, Kind};
-use server::diagnosis::{diagnose, Options};
 use std::time::Instant;
 
 #[test]
@@ -70,11 +70,11 @@ fn concealed_effects_are_found_fitted_and_improve_held_out_error() {
 /// that: this run was once reported `unexplained`.
 #[test]
 fn a_clean_run_with_large_reversals_has_no_significant_mismatch() {
+    use diagnosis::report::Verdict;
     use rt_loop::recording::Recording;
     use rt_loop::reference::Reference;
     use rt_loop::sim::{simulate, Experiment};
     use rt_loop::Configuration;
-    use server::diagnosis::report::Verdict;
     let exp = Experiment::state_feedback(
         RigParams::default(),
         Configuration::Gantry,

@@ -5,14 +5,14 @@
 //! (all zeros), an effect concealed in it by the project's simulator: the diagnosis
 //! names the effect, fits it, and reports only the cart's position.
 
+use diagnosis::report::Verdict;
+use diagnosis::{diagnose, Options};
 use rt_loop::effects::{Effects, NamedEffect};
 use rt_loop::params::FrictionLaw;
 use rt_loop::recording::Recording;
 use rt_loop::reference::Reference;
 use rt_loop::sim::{simulate, Experiment};
 use rt_loop::{Configuration, RigParams};
-use server::diagnosis::report::Verdict;
-use server::diagnosis::{diagnose, Options};
 
 /// The other lab's axis: heavier, more viscous, a finer encoder, 1 kHz.
 fn other_axis() -> RigParams {
@@ -58,7 +58,7 @@ fn recording(effect: Option<NamedEffect>) -> Recording {
     .expect("round trip through the format")
 }
 
-fn run(rec: &Recording) -> server::diagnosis::Outcome {
+fn run(rec: &Recording) -> diagnosis::Outcome {
     // The diagnosing lab's own rig is the paper's; the sidecar's `model` and rate
     // describe the other axis.
     diagnose(rec, &RigParams::default(), &Options::default(), &|_, _| {}).expect("diagnosis")

@@ -1,9 +1,9 @@
 //! `identify` on the paper's identification experiments run on a virtual rig whose
 //! parameters differ from the paper's: the written rig file recovers them.
 
+use diagnosis::identify;
 use rt_loop::params::FrictionLaw;
 use rt_loop::RigParams;
-use server::diagnosis::identify;
 
 fn close(name: &str, got: f64, want: f64, tol: f64) {
     assert!(

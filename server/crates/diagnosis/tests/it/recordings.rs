@@ -3,15 +3,15 @@
 //! answer's effect named first, its parameters within 25 %, the held-out error at
 //! least halved; the recordings without an effect get `no_significant_mismatch`.
 
+use diagnosis::report::Verdict;
+use diagnosis::{diagnose, Options, Outcome};
 use rt_loop::recording::Recording;
 use rt_loop::RigParams;
-use server::diagnosis::report::Verdict;
-use server::diagnosis::{diagnose, Options, Outcome};
 use std::path::PathBuf;
 
 fn data(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../tests/data")
+        .join("../../../tests/data")
         .join(name)
 }
 

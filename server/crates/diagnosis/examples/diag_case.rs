@@ -1,10 +1,10 @@
 //! Debugging aid for the diagnosis: one generated case, with its replay method,
 //! noise floors, the nominal held-out score and every candidate's score alone.
-//! `cargo run --release -p server --example diag_case -- gantry 1001 1`
+//! `cargo run --release -p diagnosis --example diag_case -- gantry 1001 1`
 
+use diagnosis::generator::{generate, Kind};
+use diagnosis::{diagnose, Options};
 use rt_loop::RigParams;
-use server::diagnosis::generator::{generate, Kind};
-use server::diagnosis::{diagnose, Options};
 
 fn main() {
     let a: Vec<String> = std::env::args().collect();
@@ -98,10 +98,10 @@ fn opts() -> Options {
 }
 
 /// The held-out score and training cost of the true model (what a perfect fit reaches).
-fn truth_score(case: &server::diagnosis::generator::Case) {
-    use server::diagnosis::data::Data;
-    use server::diagnosis::replay::Model;
-    use server::diagnosis::Setup;
+fn truth_score(case: &diagnosis::generator::Case) {
+    use diagnosis::data::Data;
+    use diagnosis::replay::Model;
+    use diagnosis::Setup;
     let Ok(data) = Data::new(&case.recording, &RigParams::default()) else {
         return;
     };

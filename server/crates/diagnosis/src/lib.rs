@@ -14,10 +14,10 @@
 //! 6. [`select`]: held-out comparison, greedy addition, look-alikes;
 //! 7. [`report`] (and [`plot`]): the mismatch report and its figure.
 
-pub mod api;
 pub mod candidates;
 pub mod data;
 pub mod fit;
+#[cfg(feature = "generator")]
 pub mod generator;
 pub mod identify;
 pub mod locate;
