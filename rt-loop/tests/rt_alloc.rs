@@ -3,9 +3,10 @@
 //! happens without a single allocation anywhere in the process, once the run was
 //! built by the owner. (One test in this file: nothing else runs meanwhile.)
 
-mod rt_common;
+#[path = "it/common/mod.rs"]
+mod common;
 
-use rt_common::*;
+use common::*;
 use rt_loop::daq::SimDaq;
 use rt_loop::effects::Effects;
 use rt_loop::rt::{RigEvent, RigHandle, RunSpec, StopReason, SupervisorConfig};

@@ -6,7 +6,25 @@ use rt_loop::reference::Reference;
 use rt_loop::rt::{LoopConfig, RigEvent, RigHandle, Sample, StopReason, Telemetry};
 use rt_loop::sim::Experiment;
 use rt_loop::RigParams;
+use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
 use std::time::{Duration, Instant};
+
+/// The serial tests run a board emulator thread and a real-time loop thread against
+/// a reply deadline of tens of milliseconds; other real-time loops beside them on a
+/// 2-core machine make that deadline a matter of luck. So a serial test runs alone
+/// (`alone`), while the other loop tests may run beside each other
+/// (`beside_other_loops`); tests that run no loop need neither.
+static LOOPS: RwLock<()> = RwLock::new(());
+
+/// Hold this while a test's real-time loop must be the only one in the process.
+pub fn alone() -> RwLockWriteGuard<'static, ()> {
+    LOOPS.write().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Hold this while a test runs a real-time loop that may share the machine.
+pub fn beside_other_loops() -> RwLockReadGuard<'static, ()> {
+    LOOPS.read().unwrap_or_else(|e| e.into_inner())
+}
 
 /// The reference rig's inverted-pendulum gains (tests/data/inverted_square_p4.json).
 pub const K_INVERTED: [f64; 5] = [-67.25, -38.33, 95.73, 13.07, 60.94];

@@ -2,9 +2,7 @@
 //! stored, then diagnosed against its declared model: the report of the recording
 //! format, no significant mismatch (a virtual run is the model), and the plot data.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use reqwest::StatusCode;
 use serde_json::json;
 use std::time::Duration;

@@ -2,8 +2,7 @@
 //! lost: the running job is `interrupted`, the rig is idle, finished jobs and their
 //! recordings are intact, and the queued jobs run afterwards in their order.
 
-mod common;
-use common::*;
+use crate::common::*;
 use reqwest::StatusCode;
 use serde_json::json;
 use std::time::Duration;

@@ -2,8 +2,7 @@
 //! replays), rig spectators see the rig busy but only the frames they may see,
 //! and the OpenAPI document lists the API.
 
-mod common;
-use common::*;
+use crate::common::*;
 use futures_util::StreamExt;
 use reqwest::StatusCode;
 use serde_json::{json, Value};

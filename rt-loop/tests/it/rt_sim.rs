@@ -1,8 +1,6 @@
 //! The loop on the simulated DAQ gives the simulator's recording, sample for sample.
 
-mod rt_common;
-
-use rt_common::*;
+use crate::common::*;
 use rt_loop::daq::SimDaq;
 use rt_loop::effects::Effects;
 use rt_loop::rt::{recording, RigHandle, RunSpec, StopReason, SupervisorConfig};
@@ -12,6 +10,7 @@ use std::time::Duration;
 
 #[test]
 fn sim_backend_reproduces_simulate_exactly() {
+    let _one = beside_other_loops();
     let daq = SimDaq::new(RigParams::default(), Effects::default());
     let mut rig = RigHandle::spawn(Box::new(daq), RigParams::default(), test_loop()).unwrap();
     let (exp, reference_rig) = from_data("gantry_square_p6.json", 1.5);

@@ -1,9 +1,7 @@
 //! Every rule of the safety supervisor trips, in the loop, on the simulated rig:
 //! the run ends with the rule's reason and the force is zero from that sample on.
 
-mod rt_common;
-
-use rt_common::*;
+use crate::common::*;
 use rt_loop::configuration::Configuration;
 use rt_loop::daq::{DaqError, SimDaq};
 use rt_loop::effects::Effects;
@@ -47,6 +45,7 @@ fn assert_stopped_at_last_sample(out: &Outcome) -> Sample {
 
 #[test]
 fn a_destabilising_controller_is_stopped_before_the_end_stop() {
+    let _one = beside_other_loops();
     let mut rig = rig();
     // Positive feedback on the cart position, u = +150 x - 60 xd, from 4 cm off
     // centre: it drives the cart away from the centre.
@@ -82,6 +81,7 @@ fn a_destabilising_controller_is_stopped_before_the_end_stop() {
 
 #[test]
 fn the_force_limit_stops_a_saturating_command() {
+    let _one = beside_other_loops();
     let mut rig = rig();
     // 20 N, beyond a 12 N limit, held 50 ms.
     let mut exp = inverted(2.0);
@@ -105,6 +105,7 @@ fn the_force_limit_stops_a_saturating_command() {
 
 #[test]
 fn a_falling_pendulum_is_detected() {
+    let _one = beside_other_loops();
     let mut rig = rig();
     // No control at all, the rod released 0.05 rad from upright.
     let mut exp = inverted(3.0);
@@ -122,6 +123,7 @@ fn a_falling_pendulum_is_detected() {
 
 #[test]
 fn the_maximum_run_time_ends_a_run() {
+    let _one = beside_other_loops();
     let mut rig = rig();
     let (exp, _) = from_data("gantry_square_p6.json", 2.0);
     let sup = SupervisorConfig {
@@ -137,6 +139,7 @@ fn the_maximum_run_time_ends_a_run() {
 
 #[test]
 fn a_silent_owner_makes_the_rig_go_safe() {
+    let _one = beside_other_loops();
     let mut rig = rig();
     let (exp, _) = from_data("gantry_square_p6.json", 2.0);
     let sup = SupervisorConfig {
@@ -153,6 +156,7 @@ fn a_silent_owner_makes_the_rig_go_safe() {
 
 #[test]
 fn abort_stops_at_the_next_sample_and_the_rig_takes_a_new_run() {
+    let _one = beside_other_loops();
     let mut rig = rig();
     let (exp, _) = from_data("gantry_square_p6.json", 2.0);
     let id = rig
@@ -188,6 +192,7 @@ fn abort_stops_at_the_next_sample_and_the_rig_takes_a_new_run() {
 
 #[test]
 fn a_new_reference_applies_mid_run() {
+    let _one = beside_other_loops();
     let mut rig = rig();
     let (mut exp, _) = from_data("gantry_square_p6.json", 0.5);
     exp.drive = Drive::Closed {
@@ -235,6 +240,7 @@ fn a_new_reference_applies_mid_run() {
 
 #[test]
 fn daq_faults_and_non_finite_readings_stop_the_run() {
+    let _one = beside_other_loops();
     let (exp, _) = from_data("gantry_square_p6.json", 2.0);
     let mut d = Scripted::new(SimDaq::new(RigParams::default(), Effects::default()));
     d.nan_at = Some(100);
@@ -259,6 +265,7 @@ fn daq_faults_and_non_finite_readings_stop_the_run() {
 
 #[test]
 fn homing_finds_the_track_zero_on_the_limit_switch() {
+    let _one = beside_other_loops();
     let params = RigParams::default();
     let mut sim = SimDaq::new(params.clone(), Effects::default());
     // The cart sits 10 cm left of centre; the board's counter reads 37.1 mm more.

@@ -2,8 +2,7 @@
 //! cart of a virtual job (the recording says so and the cart is pushed), a bad one
 //! is refused naming its field, and a rig target refuses them.
 
-mod common;
-use common::*;
+use crate::common::*;
 use serde_json::json;
 use std::time::Duration;
 

@@ -3,8 +3,7 @@
 //! the precheck refuses a controller that would fall, attaching the simulated run;
 //! booked slots reserve the rig for their holder.
 
-mod common;
-use common::*;
+use crate::common::*;
 use reqwest::{Method, StatusCode};
 use serde_json::{json, Value};
 use std::collections::HashSet;

@@ -1,9 +1,7 @@
 //! The serial path end to end: the loop, the serial backend, the protocol over a
 //! pseudo-terminal, the emulated board and its plant.
 
-mod rt_common;
-
-use rt_common::*;
+use crate::common::*;
 use rt_loop::daq::emulator::{BoardEmulator, EmulatorConfig, Inject};
 use rt_loop::daq::protocol::{self, msg, status, Decoder, Frame, SamplePayload, MAX_FRAME};
 use rt_loop::daq::serial::{SerialConfig, SerialDaq};
@@ -13,14 +11,6 @@ use rt_loop::sim::{simulate, Experiment};
 use rt_loop::RigParams;
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
-
-/// The tests here each run a board emulator thread and a real-time loop thread
-/// against a reply deadline of tens of milliseconds; six such pairs at once on a
-/// 2-core machine make the deadline a matter of luck, so they run one at a time.
-fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
-    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    LOCK.lock().unwrap_or_else(|e| e.into_inner())
-}
 
 fn serial_config(emu: &BoardEmulator) -> SerialConfig {
     SerialConfig {
@@ -52,7 +42,7 @@ fn gantry_run_through(cfg: EmulatorConfig) -> (BoardEmulator, RigHandle, Experim
 
 #[test]
 fn closed_loop_through_the_emulator_matches_the_sim_backend() {
-    let _one = one_at_a_time();
+    let _one = alone();
     let (emu, mut rig, exp, id) = gantry_run_through(EmulatorConfig::default());
     // Damage three of the board's answers during the run: the host must detect each,
     // count it, never use it, and ask again.
@@ -132,7 +122,7 @@ impl RawHost {
 
 #[test]
 fn the_board_discards_corrupted_truncated_and_out_of_order_frames() {
-    let _one = one_at_a_time();
+    let _one = alone();
     let emu = BoardEmulator::start(EmulatorConfig::default()).unwrap();
     let mut h = RawHost::open(&emu);
     let lsb = protocol::dac_lsb(12, 10.0);
@@ -188,7 +178,7 @@ fn the_board_discards_corrupted_truncated_and_out_of_order_frames() {
 
 #[test]
 fn the_board_zeroes_its_output_within_its_watchdog_time() {
-    let _one = one_at_a_time();
+    let _one = alone();
     let emu = BoardEmulator::start(EmulatorConfig::default()).unwrap();
     let cfg = SerialConfig {
         board_watchdog_ms: 50,
@@ -224,7 +214,7 @@ fn the_board_zeroes_its_output_within_its_watchdog_time() {
 
 #[test]
 fn a_board_that_stops_answering_ends_the_run_safely() {
-    let _one = one_at_a_time();
+    let _one = alone();
     let emu = BoardEmulator::start(EmulatorConfig::default()).unwrap();
     let cfg = SerialConfig {
         reply_timeout_us: 20_000,
@@ -264,7 +254,7 @@ fn a_board_that_stops_answering_ends_the_run_safely() {
 
 #[test]
 fn a_board_that_powered_up_off_centre_is_homed_through_the_serial_path() {
-    let _one = one_at_a_time();
+    let _one = alone();
     // The counter reads 700 counts (36.8 mm) more than the truth; the cart sits
     // 10 cm left of centre.
     let emu = BoardEmulator::start(EmulatorConfig {
@@ -293,7 +283,7 @@ fn a_board_that_powered_up_off_centre_is_homed_through_the_serial_path() {
 
 #[test]
 fn a_board_whose_plant_hides_an_effect_records_that_plant() {
-    let _one = one_at_a_time();
+    let _one = alone();
     // The emulated rig's plant has an effect its declared model lacks (the
     // emulator's `--effect`): the serial run is the simulator's run of that plant,
     // and not the declared model's.

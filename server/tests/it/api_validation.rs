@@ -1,8 +1,7 @@
 //! Every validation rule of `POST /api/jobs`: a 4xx JSON error naming the field, and
 //! nothing stored.
 
-mod common;
-use common::*;
+use crate::common::*;
 use serde_json::{json, Value};
 
 fn base() -> Value {

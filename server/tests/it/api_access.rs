@@ -3,8 +3,7 @@
 //! student's course can; another instructor cannot; nobody anonymous can. Password
 //! guessing is paused per account.
 
-mod common;
-use common::*;
+use crate::common::*;
 use reqwest::{Method, StatusCode};
 use serde_json::json;
 use std::time::Duration;

@@ -2,9 +2,7 @@
 //! file: an instructor creates an assignment, two students submit (one good, one
 //! poor), the gradebook ranks them as a person would and its CSV matches.
 
-mod common;
-
-use common::{add_user, Api, Server, K_GANTRY};
+use crate::common::{add_user, Api, Server, K_GANTRY};
 use reqwest::StatusCode;
 use serde_json::{json, Value};
 use std::time::Duration;

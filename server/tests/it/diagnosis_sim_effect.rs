@@ -4,9 +4,7 @@
 //! with its parameter fitted near the truth, and the held-out error drops. A bad value
 //! stops the server with a message naming the option.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use serde_json::json;
 use std::process::Command;
 use std::time::Duration;

@@ -2,8 +2,7 @@
 //! login, a submission, the live stream, and the recording read back and checked
 //! against a direct simulation of the same job.
 
-mod common;
-use common::*;
+use crate::common::*;
 use reqwest::StatusCode;
 use rt_loop::recording::Recording;
 use rt_loop::reference::Reference;

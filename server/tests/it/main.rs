@@ -1,0 +1,21 @@
+//! The server's integration tests, in one binary (one link instead of one per file;
+//! the tests of every module run in one process and share the harness in `common`).
+//! Each test starts the real `cartpole-lab` binary on its own database and port.
+
+mod common;
+
+mod api_access;
+mod api_disturbance;
+mod api_live;
+mod api_restart;
+mod api_rig_queue;
+mod api_validation;
+mod api_whole_path;
+mod cli_simulate;
+mod diagnosis_api;
+mod diagnosis_sim_effect;
+mod grading_api;
+mod grading_assignment;
+mod grading_cli;
+mod grading_metrics;
+mod grading_paper;
