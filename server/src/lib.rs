@@ -11,6 +11,5 @@
 
 pub mod cli;
 pub mod db;
-pub mod diagnosis;
 pub mod http;
 pub mod lab;

@@ -5,10 +5,10 @@
 //! benchmark; only in a build with the `generator` feature:
 //! `cargo run --release -p server --features generator -- diagnose --generated 5`).
 
-#[cfg(feature = "generator")]
-use crate::diagnosis::generator::{self, Kind};
-use crate::diagnosis::{diagnose, plot, Options};
 use anyhow::Context;
+#[cfg(feature = "generator")]
+use diagnosis::generator::{self, Kind};
+use diagnosis::{diagnose, plot, Options};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rt_loop::recording::Recording;
 use rt_loop::RigParams;

@@ -3,8 +3,8 @@
 //! mass and friction, the pendulum's free decay (fig. 6) its inertia and friction.
 //! `--simulate DIR` writes the two experiments run on a virtual rig, to try it.
 
-use crate::diagnosis::identify;
 use anyhow::Context;
+use diagnosis::identify;
 use rt_loop::recording::Recording;
 use rt_loop::RigParams;
 use std::path::PathBuf;

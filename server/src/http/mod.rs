@@ -4,6 +4,7 @@
 
 pub mod auth;
 pub mod courses;
+pub mod diagnosis;
 pub mod error;
 pub mod extract;
 pub mod grading;
@@ -73,7 +74,7 @@ fn api_routes() -> Router<AppState> {
 pub fn extra_routes() -> Router<AppState> {
     Router::new()
         .merge(grading::routes())
-        .merge(crate::diagnosis::api::routes())
+        .merge(diagnosis::routes())
 }
 
 async fn api_not_found() -> crate::lab::error::ApiError {

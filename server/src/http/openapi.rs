@@ -35,7 +35,7 @@ use utoipa::OpenApi;
         crate::http::jobs::cancel,
         crate::http::jobs::recording_csv,
         crate::http::jobs::recording_json,
-        crate::diagnosis::api::diagnose_job,
+        crate::http::diagnosis::diagnose_job,
         crate::http::grading::create,
         crate::http::grading::list,
         crate::http::grading::get_one,

@@ -3,11 +3,11 @@
 //! virtual run) and diagnosed; the answer carries the report of recording-format.md,
 //! its summary, and the signals for an interactive before/after plot.
 
-use super::{diagnose, Options, Traces};
 use crate::http::state::AppState;
 use crate::lab::accounts::CurrentUser;
 use crate::lab::error::{ApiError, ApiResult};
 use crate::lab::jobs::{access, store};
+use ::diagnosis::{diagnose, Options, Traces};
 use axum::body::Bytes;
 use axum::extract::{Path, State};
 use axum::routing::post;
