@@ -6,13 +6,14 @@
 use crate::http::error::parse_json;
 use crate::http::state::AppState;
 use crate::lab::accounts::{CurrentUser, Role};
-use crate::lab::courses;
+use crate::lab::courses::{self, CourseAccess as Access};
 use crate::lab::error::{ApiError, ApiResult};
+use crate::lab::events;
 use crate::lab::grading::assignment::{Assignment, RunsOn};
 use crate::lab::grading::gradebook::{self, Policy};
 use crate::lab::grading::metrics::StopInfo;
 use crate::lab::grading::store::{self as gdb, AttemptRow, NewGrade, Reserve};
-use crate::lab::jobs;
+use crate::lab::jobs::{self, JobStatus};
 use axum::extract::{Path, Query, State};
 use axum::http::header::CONTENT_TYPE;
 use axum::http::{HeaderMap, StatusCode};
@@ -22,6 +23,9 @@ use axum::{Json, Router};
 use serde::Deserialize;
 use serde_json::{json, Value};
 use std::time::Duration;
+
+/// Longest a grader waits for its attempt's job (a rig queue can be long).
+const GRADER_WAIT: Duration = Duration::from_secs(24 * 3600);
 
 /// The grading routes, merged into the server's router by `http::extra_routes`.
 pub fn routes() -> Router<AppState> {
@@ -42,23 +46,9 @@ pub fn routes() -> Router<AppState> {
         .route("/api/students/{name}/grades.csv", get(student_grades_csv))
 }
 
-/// What the caller may do with a course.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Access {
-    Manage,
-    Member,
-}
-
 /// 404 unless the caller may see the course (member, instructor, admin).
 async fn access(st: &AppState, user: &CurrentUser, course_id: i64) -> ApiResult<Access> {
-    let c = courses::course_json(&st.db, course_id).await?;
-    if user.is_admin() || c.instructor.id == user.id {
-        Ok(Access::Manage)
-    } else if c.members.iter().any(|m| m.id == user.id) {
-        Ok(Access::Member)
-    } else {
-        Err(ApiError::not_found("course"))
-    }
+    courses::access(&st.db, user, course_id).await
 }
 
 async fn manage(st: &AppState, user: &CurrentUser, course_id: i64) -> ApiResult<()> {
@@ -79,9 +69,12 @@ async fn visible(
     let a = gdb::get(&st.db, id)
         .await?
         .ok_or_else(|| ApiError::not_found("assignment"))?;
-    let acc = access(st, user, a.course_id)
-        .await
-        .map_err(|_| ApiError::not_found("assignment"))?;
+    // Someone who may not see the course may not learn the assignment exists; any
+    // other failure (the database) stays what it is.
+    let acc = match access(st, user, a.course_id).await {
+        Err(e) if e.status == StatusCode::NOT_FOUND => Err(ApiError::not_found("assignment")),
+        r => r,
+    }?;
     Ok((a, acc))
 }
 
@@ -368,25 +361,32 @@ async fn create_job(
     serde_json::from_slice(&bytes).map_err(ApiError::internal)
 }
 
-/// Grade the attempt as soon as its job ends (polling its status; a server
+/// Grade the attempt as soon as its job ends (on the lab's job-end event; a server
 /// restart loses the task, and the catch-up on every read grades it then).
 fn spawn_grader(st: AppState, attempt_id: i64, job_id: i64) {
+    // Subscribed before the job's row is read: its end cannot fall between.
+    let mut ends = st.events.subscribe_job_ends();
     tokio::spawn(async move {
-        let mut wait = Duration::from_millis(50);
-        let start = std::time::Instant::now();
-        while start.elapsed() < Duration::from_secs(24 * 3600) {
+        let deadline = tokio::time::Instant::now() + GRADER_WAIT;
+        loop {
             match jobs::store::get(&st.db, job_id).await {
-                Ok(Some(j)) if j.is_terminal() => {
-                    if let Err(e) = grade_attempt(&st, attempt_id, true).await {
-                        tracing::error!("grading attempt {attempt_id}: {e}");
-                    }
+                Ok(Some(j)) if j.is_terminal() => break,
+                Ok(Some(_)) => {}
+                Ok(None) => return,
+                Err(e) => {
+                    tracing::error!("grading attempt {attempt_id}: {e}");
                     return;
                 }
-                Ok(Some(_)) => {}
-                _ => return,
             }
-            tokio::time::sleep(wait).await;
-            wait = (wait * 2).min(Duration::from_secs(2));
+            // `None`: lagged behind the events, so read the row again.
+            match events::wait_job_end(&mut ends, job_id, deadline).await {
+                Some(true) => break,
+                Some(false) => return,
+                None => {}
+            }
+        }
+        if let Err(e) = grade_attempt(&st, attempt_id, true).await {
+            tracing::error!("grading attempt {attempt_id}: {e}");
         }
     });
 }
@@ -423,15 +423,15 @@ async fn grade_attempt(st: &AppState, attempt_id: i64, first: bool) -> ApiResult
         error: None,
         note: None,
     };
-    let rec = if job.status == "done" {
+    let rec = if job.status == JobStatus::Done {
         jobs::store::recording(&st.db, job_id).await?
     } else {
         None
     };
     match rec {
         None => {
-            g.error = Some(match job.status.as_str() {
-                "done" => "the job has no recording".to_string(),
+            g.error = Some(match job.status {
+                JobStatus::Done => "the job has no recording".to_string(),
                 s => format!(
                     "the job ended {s}{}",
                     job.error

@@ -4,7 +4,9 @@
 use crate::http::state::AppState;
 use crate::lab::accounts::{CurrentUser, Role};
 use crate::lab::error::{ApiError, ApiResult};
-use crate::lab::jobs::{self, access, design, precheck, runner, store, submission, view};
+use crate::lab::jobs::{
+    self, access, design, precheck, runner, store, submission, view, JobStatus,
+};
 use axum::extract::{Path, Query, State};
 use axum::http::header::{CONTENT_TYPE, LOCATION};
 use axum::http::{HeaderMap, HeaderValue, StatusCode};
@@ -102,28 +104,18 @@ pub async fn list(
     user: CurrentUser,
     Query(q): Query<ListQuery>,
 ) -> ApiResult<Json<Vec<serde_json::Value>>> {
-    const STATUSES: [&str; 6] = [
-        "queued",
-        "running",
-        "done",
-        "failed",
-        "cancelled",
-        "interrupted",
-    ];
-    if let Some(s) = &q.status {
-        if !STATUSES.contains(&s.as_str()) {
-            return Err(ApiError::validation(
-                "status",
-                format!("one of {}", STATUSES.join(", ")),
-            ));
-        }
-    }
+    let status = q
+        .status
+        .as_deref()
+        .map(str::parse::<JobStatus>)
+        .transpose()
+        .map_err(|e| ApiError::validation("status", e))?;
     let limit = q.limit.unwrap_or(100);
     if !(1..=1000).contains(&limit) {
         return Err(ApiError::validation("limit", "must be 1 to 1000"));
     }
     let who = (user.role != Role::Admin).then_some(user.id);
-    let rows = store::list(&st.db, who, q.status.as_deref(), limit).await?;
+    let rows = store::list(&st.db, who, status, limit).await?;
     let mut out = Vec::with_capacity(rows.len());
     for r in &rows {
         out.push(view::job_json(&st, r).await?);

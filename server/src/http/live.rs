@@ -6,7 +6,7 @@
 use crate::http::state::AppState;
 use crate::lab::accounts::CurrentUser;
 use crate::lab::error::{ApiError, ApiResult};
-use crate::lab::jobs::{access, view};
+use crate::lab::jobs::{access, view, JobStatus};
 use crate::lab::live::{Frame, LiveJob};
 use crate::lab::rigs::queue;
 use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
@@ -68,7 +68,7 @@ async fn follow_job(
         if let Some(live) = st.live.get(id) {
             let started = view::job_value(&st.lab, id).await.ok().flatten();
             let started_at = started.as_ref().and_then(|j| j.get("started_at").cloned());
-            send_json(socket, serde_json::json!({"type": "status", "status": "running", "started_at": started_at})).await?;
+            send_json(socket, serde_json::json!({"type": "status", "status": JobStatus::Running, "started_at": started_at})).await?;
             // A viewer who waited in the queue sees the run from its first frame.
             let since = if last_queued.is_some() {
                 Some(0.0)
@@ -82,9 +82,10 @@ async fn follow_job(
             .await
             .map_err(|_| ())?
             .ok_or(())?;
-        match job.get("status").and_then(|s| s.as_str()) {
-            Some("queued") => {
-                let msg = serde_json::json!({"type": "status", "status": "queued",
+        let status = job.get("status").and_then(|s| s.as_str());
+        match status.and_then(|s| s.parse::<JobStatus>().ok()) {
+            Some(JobStatus::Queued) => {
+                let msg = serde_json::json!({"type": "status", "status": JobStatus::Queued,
                     "position": job["position"], "estimated_start": job["estimated_start"]});
                 if last_queued.as_ref() != Some(&msg) {
                     send_json(socket, msg.clone()).await?;
@@ -93,7 +94,7 @@ async fn follow_job(
                 wait_or_closed(socket, Duration::from_millis(200)).await?;
             }
             // Running but its stream not open yet (a few ms at the start).
-            Some("running") => wait_or_closed(socket, Duration::from_millis(20)).await?,
+            Some(JobStatus::Running) => wait_or_closed(socket, Duration::from_millis(20)).await?,
             _ => break,
         }
     }
@@ -193,7 +194,7 @@ pub async fn rig_live(
                     "job": if visible { now.job } else { None }, "queued": queued})).await?;
                 if let (Some(id), true) = (now.job, visible) {
                     if let Some(live) = st.live.get(id) {
-                        send_json(&mut socket, serde_json::json!({"type": "status", "status": "running", "job_id": id})).await?;
+                        send_json(&mut socket, serde_json::json!({"type": "status", "status": JobStatus::Running, "job_id": id})).await?;
                         forward_frames(&mut socket, &live, None).await?;
                         if let Ok(Some(job)) = view::job_value(&st.lab, id).await {
                             send_json(&mut socket, serde_json::json!({"type": "status", "status": job["status"], "job": job})).await?;

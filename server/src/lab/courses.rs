@@ -52,24 +52,59 @@ pub async fn course_json(db: &SqlitePool, id: i64) -> ApiResult<Course> {
 
 /// The course, if `user` may see it (member, its instructor, admin); else 404.
 pub async fn visible_course(db: &SqlitePool, user: &CurrentUser, id: i64) -> ApiResult<Course> {
-    let c = course_json(db, id).await?;
-    if user.is_admin() || c.instructor.id == user.id || c.members.iter().any(|m| m.id == user.id) {
-        Ok(c)
-    } else {
-        Err(ApiError::not_found("course"))
-    }
+    access(db, user, id).await?;
+    course_json(db, id).await
 }
 
 /// The course, if `user` may manage it (its instructor, admin); else 404/403.
 pub async fn managed_course(db: &SqlitePool, user: &CurrentUser, id: i64) -> ApiResult<Course> {
-    let c = visible_course(db, user, id).await?;
-    if user.is_admin() || c.instructor.id == user.id {
-        Ok(c)
-    } else {
-        Err(ApiError::forbidden(
+    match access(db, user, id).await? {
+        CourseAccess::Manage => course_json(db, id).await,
+        CourseAccess::Member => Err(ApiError::forbidden(
             "only the course's instructor or an admin manages it",
-        ))
+        )),
     }
+}
+
+/// What a caller may do with a course.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CourseAccess {
+    /// Its instructor, or an admin.
+    Manage,
+    /// A member (a student of the course).
+    Member,
+}
+
+/// What `user` may do with the course, in one query; 404 when they may not see
+/// it at all (or it does not exist).
+pub async fn access(db: &SqlitePool, user: &CurrentUser, course: i64) -> ApiResult<CourseAccess> {
+    let row: Option<(i64, bool)> = sqlx::query_as(
+        "SELECT c.instructor_id,
+            EXISTS (SELECT 1 FROM course_members m WHERE m.course_id = c.id AND m.user_id = ?2)
+         FROM courses c WHERE c.id = ?1",
+    )
+    .bind(course)
+    .bind(user.id)
+    .fetch_optional(db)
+    .await?;
+    match row {
+        Some((instructor, _)) if user.is_admin() || instructor == user.id => {
+            Ok(CourseAccess::Manage)
+        }
+        Some((_, true)) => Ok(CourseAccess::Member),
+        _ => Err(ApiError::not_found("course")),
+    }
+}
+
+/// May `user` see the work (jobs, recordings) of `owner`? Themself, an admin, or
+/// an instructor of a course `owner` is in.
+pub async fn may_see_work_of(db: &SqlitePool, user: &CurrentUser, owner: i64) -> ApiResult<bool> {
+    Ok(match user.role {
+        Role::Admin => true,
+        _ if owner == user.id => true,
+        Role::Instructor => teaches(db, user.id, owner).await?,
+        Role::Student => false,
+    })
 }
 
 /// True if `instructor` teaches a course that `student` is in.

@@ -5,7 +5,9 @@
 pub mod accounts;
 pub mod courses;
 pub mod error;
+pub mod events;
 pub mod grading;
+pub mod job_status;
 pub mod jobs;
 pub mod limits;
 pub mod live;
@@ -55,6 +57,8 @@ pub struct Lab {
     pub rigs: Arc<Rigs>,
     /// Bounds the virtual runs computed at once on the blocking pool.
     pub virtual_pool: Arc<Semaphore>,
+    /// Job ends, for the grader and for whoever waits on a job.
+    pub events: events::Events,
 }
 
 impl Lab {
@@ -66,6 +70,7 @@ impl Lab {
             live: LiveRegistry::default(),
             rigs: Arc::new(rigs),
             virtual_pool: Arc::new(Semaphore::new(workers)),
+            events: events::Events::default(),
         }
     }
 }

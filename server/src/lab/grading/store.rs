@@ -6,6 +6,7 @@ use super::score::Score;
 use super::Report;
 use crate::db;
 use crate::lab::error::{ApiError, ApiResult};
+use crate::lab::jobs::JobStatus;
 use serde::Serialize;
 use sqlx::SqlitePool;
 
@@ -184,7 +185,7 @@ pub async fn reserve_attempt(
 ) -> ApiResult<Reserve> {
     const USED: &str = "SELECT COUNT(*) FROM attempts t LEFT JOIN jobs j ON j.id = t.job_id
         WHERE t.assignment_id = ?1 AND t.student_id = ?2
-          AND (j.status IS NULL OR j.status != 'interrupted')";
+          AND (j.status IS NULL OR j.status != ?5)";
     let lim = limit.map_or(i64::MAX, i64::from);
     let r = sqlx::query_as::<_, (i64, i64)>(&format!(
         "INSERT INTO attempts (assignment_id, student_id, number, submitted_at)
@@ -196,14 +197,19 @@ pub async fn reserve_attempt(
     .bind(student_id)
     .bind(lim)
     .bind(db::now())
+    .bind(JobStatus::Interrupted)
     .fetch_optional(pool)
     .await;
     match r {
         Ok(Some((attempt_id, number))) => Ok(Reserve::Reserved { attempt_id, number }),
         Ok(None) => {
+            // The same five parameters (the count uses ?1, ?2 and ?5).
             let used: i64 = sqlx::query_scalar(USED)
                 .bind(assignment_id)
                 .bind(student_id)
+                .bind(lim)
+                .bind(db::now())
+                .bind(JobStatus::Interrupted)
                 .fetch_one(pool)
                 .await?;
             Ok(Reserve::OverLimit { used })
@@ -238,11 +244,13 @@ pub async fn drop_attempt(pool: &SqlitePool, attempt_id: i64) -> ApiResult<()> {
 pub async fn ungraded(pool: &SqlitePool, assignment_id: i64) -> ApiResult<Vec<i64>> {
     Ok(sqlx::query_scalar(
         "SELECT t.id FROM attempts t JOIN jobs j ON j.id = t.job_id
-         WHERE t.assignment_id = ? AND j.status IN ('done', 'failed', 'cancelled', 'interrupted')
+         WHERE t.assignment_id = ? AND j.status NOT IN (?, ?)
            AND NOT EXISTS (SELECT 1 FROM grades g WHERE g.attempt_id = t.id)
          ORDER BY t.id",
     )
     .bind(assignment_id)
+    .bind(JobStatus::Queued)
+    .bind(JobStatus::Running)
     .fetch_all(pool)
     .await?)
 }
@@ -251,10 +259,12 @@ pub async fn ungraded(pool: &SqlitePool, assignment_id: i64) -> ApiResult<Vec<i6
 pub async fn finished(pool: &SqlitePool, assignment_id: i64) -> ApiResult<Vec<i64>> {
     Ok(sqlx::query_scalar(
         "SELECT t.id FROM attempts t JOIN jobs j ON j.id = t.job_id
-         WHERE t.assignment_id = ? AND j.status IN ('done', 'failed', 'cancelled', 'interrupted')
+         WHERE t.assignment_id = ? AND j.status NOT IN (?, ?)
          ORDER BY t.id",
     )
     .bind(assignment_id)
+    .bind(JobStatus::Queued)
+    .bind(JobStatus::Running)
     .fetch_all(pool)
     .await?)
 }

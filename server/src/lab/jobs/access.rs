@@ -2,17 +2,12 @@
 //! admin. Everyone else gets 404, as if the job did not exist.
 
 use super::store::{self, JobRow};
-use crate::lab::accounts::{CurrentUser, Role};
+use crate::lab::accounts::CurrentUser;
 use crate::lab::error::{ApiError, ApiResult};
 use sqlx::SqlitePool;
 
 pub async fn can_see(db: &SqlitePool, user: &CurrentUser, job: &JobRow) -> ApiResult<bool> {
-    Ok(match user.role {
-        Role::Admin => true,
-        _ if job.owner_id == user.id => true,
-        Role::Instructor => crate::lab::courses::teaches(db, user.id, job.owner_id).await?,
-        Role::Student => false,
-    })
+    crate::lab::courses::may_see_work_of(db, user, job.owner_id).await
 }
 
 /// The job, if `user` may see it; 404 otherwise.

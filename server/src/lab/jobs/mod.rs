@@ -16,38 +16,63 @@ pub mod view;
 
 use crate::lab::accounts::CurrentUser;
 use crate::lab::error::{ApiError, ApiResult};
+use crate::lab::events::{self, JobEnded};
+pub use crate::lab::job_status::JobStatus;
 use crate::lab::Lab;
-use store::JobRow;
+use std::time::Duration;
+use store::{JobRow, Outcome};
+
+/// How long a cancel waits for the rig's worker to record the end.
+const CANCEL_WAIT: Duration = Duration::from_secs(5);
+
+/// Record a job's end (see `store::finish`) and tell the waiters. False if the job
+/// had already ended.
+pub async fn finish(lab: &Lab, id: i64, out: Outcome<'_>) -> ApiResult<bool> {
+    let status = out.status;
+    let ended = store::finish(&lab.db, id, out).await?;
+    if ended {
+        lab.events.job_ended(JobEnded { id, status });
+    }
+    Ok(ended)
+}
 
 /// Cancel a job `user` may see: a queued one leaves the queue, a running rig job is
 /// aborted (its worker zeroes the force and records the end). A virtual run cannot
 /// be cancelled (it ends in a moment), nor a job that has ended.
 pub async fn cancel(lab: &Lab, user: &CurrentUser, job: &JobRow) -> ApiResult<()> {
     let id = job.id;
-    match job.status.as_str() {
-        "queued" => {
+    match job.status {
+        JobStatus::Queued => {
             let out = store::Outcome {
-                status: "cancelled",
                 error: Some(format!("cancelled by {}", user.name)),
-                ..Default::default()
+                ..store::Outcome::new(JobStatus::Cancelled)
             };
-            if !store::finish(&lab.db, id, out).await? {
+            if !finish(lab, id, out).await? {
                 return Err(ApiError::conflict("the job has already left the queue"));
             }
         }
-        "running" if job.target != "virtual" => {
+        JobStatus::Running if job.target != "virtual" => {
+            // The rig's worker zeroes the force and records the end; wait for it
+            // (subscribed before asking, so the end cannot slip between).
+            let mut ends = lab.events.subscribe_job_ends();
             if let Some(rig) = lab.rigs.get(&job.target) {
                 rig.cancel(id, &user.name);
             }
-            // The rig's worker zeroes the force and records the end; wait for it.
-            for _ in 0..100 {
-                match store::get(&lab.db, id).await? {
-                    Some(j) if j.is_terminal() => break,
-                    _ => tokio::time::sleep(std::time::Duration::from_millis(50)).await,
+            let deadline = tokio::time::Instant::now() + CANCEL_WAIT;
+            while events::wait_job_end(&mut ends, id, deadline)
+                .await
+                .is_none()
+            {
+                // Lagged: the database says whether it ended meanwhile.
+                if store::get(&lab.db, id)
+                    .await?
+                    .is_some_and(|j| j.is_terminal())
+                {
+                    break;
                 }
             }
         }
-        "running" => {
+        JobStatus::Running => {
             return Err(ApiError::conflict(
                 "a virtual run is being computed and ends in a moment",
             ))

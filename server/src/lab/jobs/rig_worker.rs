@@ -3,7 +3,7 @@
 //! blocking thread, streams it live, and records its end.
 
 use super::store::{self, Outcome, Stopped};
-use super::{experiment, frames, metrics};
+use super::{experiment, frames, metrics, JobStatus};
 use crate::lab::error::{ApiError, ApiResult};
 use crate::lab::live::{Frame, LiveJob};
 use crate::lab::rigs::driver::{DriverEvent, RigDriver, Sample};
@@ -38,11 +38,10 @@ async fn work(lab: Lab, rig: Arc<RigRuntime>) {
                         if let Err(e) = run_job(&lab, &rig, id).await {
                             tracing::error!("rig {}: job {id}: {e}", rig.name);
                             let out = Outcome {
-                                status: "failed",
                                 error: Some(e.reason.clone()),
-                                ..Default::default()
+                                ..Outcome::new(JobStatus::Failed)
                             };
-                            let _ = store::finish(&lab.db, id, out).await;
+                            let _ = super::finish(&lab, id, out).await;
                             lab.live.close(id);
                             rig.set_status(&lab.db, "idle", None).await;
                         }
@@ -128,18 +127,22 @@ async fn run_job(lab: &Lab, rig: &Arc<RigRuntime>, id: i64) -> ApiResult<()> {
         t
     };
     let (status, stopped, telemetry, error, offline) = match end {
-        RunEnd::Finished { stopped, telemetry } => {
-            ("done", stopped, Some(with_loop(&telemetry)), None, false)
-        }
+        RunEnd::Finished { stopped, telemetry } => (
+            JobStatus::Done,
+            stopped,
+            Some(with_loop(&telemetry)),
+            None,
+            false,
+        ),
         RunEnd::Cancelled { telemetry } => (
-            "cancelled",
+            JobStatus::Cancelled,
             None,
             Some(with_loop(&telemetry)),
             Some(rig.cancelled_by()),
             false,
         ),
-        RunEnd::Failed(e) => ("failed", None, Some(base), Some(e), false),
-        RunEnd::Offline(e) => ("interrupted", None, Some(base), Some(e), true),
+        RunEnd::Failed(e) => (JobStatus::Failed, None, Some(base), Some(e), false),
+        RunEnd::Offline(e) => (JobStatus::Interrupted, None, Some(base), Some(e), true),
     };
     let out = Outcome {
         status,
@@ -149,7 +152,7 @@ async fn run_job(lab: &Lab, rig: &Arc<RigRuntime>, id: i64) -> ApiResult<()> {
         error,
         recording: has_rec.then_some(&rec),
     };
-    store::finish(&lab.db, id, out).await?;
+    super::finish(lab, id, out).await?;
     lab.live.close(id);
     rig.end();
     rig.set_status(&lab.db, if offline { "offline" } else { "idle" }, None)

@@ -2,7 +2,7 @@
 //! (they never wait for a rig), stored, then replayed to live viewers in real time.
 
 use super::store::{self, Outcome, Stopped};
-use super::{experiment, frames, metrics};
+use super::{experiment, frames, metrics, JobStatus};
 use crate::lab::error::{ApiError, ApiResult};
 use crate::lab::live::Frame;
 use crate::lab::Lab;
@@ -20,13 +20,12 @@ pub fn spawn_virtual(lab: Lab, id: i64) {
     tokio::spawn(async move {
         if let Err(e) = run_virtual(&lab, id).await {
             tracing::error!("virtual job {id}: {e}");
-            let _ = store::finish(
-                &lab.db,
+            let _ = super::finish(
+                &lab,
                 id,
                 Outcome {
-                    status: "failed",
                     error: Some(e.reason.clone()),
-                    ..Default::default()
+                    ..Outcome::new(JobStatus::Failed)
                 },
             )
             .await;
@@ -75,11 +74,11 @@ async fn run_virtual(lab: &Lab, id: i64) -> ApiResult<()> {
         "backend": "virtual", "wall_s": wall_s,
         "realtime_factor": if wall_s > 0.0 { rec.duration() / wall_s } else { 0.0 },
     });
-    store::finish(
-        &lab.db,
+    super::finish(
+        lab,
         id,
         Outcome {
-            status: "done",
+            status: JobStatus::Done,
             stopped: res.stopped.map(|(t, reason)| Stopped::new(t, &reason)),
             metrics: Some(m),
             telemetry: Some(telemetry),
@@ -103,8 +102,9 @@ async fn run_virtual(lab: &Lab, id: i64) -> ApiResult<()> {
 /// After a restart: queued virtual jobs run again, oldest first.
 pub async fn resume_virtual(lab: &Lab) -> ApiResult<()> {
     let ids: Vec<i64> = sqlx::query_scalar(
-        "SELECT id FROM jobs WHERE target = 'virtual' AND status = 'queued' ORDER BY id",
+        "SELECT id FROM jobs WHERE target = 'virtual' AND status = ? ORDER BY id",
     )
+    .bind(JobStatus::Queued)
     .fetch_all(&lab.db)
     .await?;
     for id in ids {

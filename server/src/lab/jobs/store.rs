@@ -5,6 +5,7 @@
 use super::design::Designed;
 use super::metrics::Metrics;
 use super::submission::Submission;
+use super::JobStatus;
 use crate::db;
 use crate::lab::error::{ApiError, ApiResult};
 use flate2::read::DeflateDecoder;
@@ -27,7 +28,7 @@ pub struct JobRow {
     pub gains_json: String,
     pub poles_json: Option<String>,
     pub duration_s: f64,
-    pub status: String,
+    pub status: JobStatus,
     pub request_sha256: String,
     pub created_at: String,
     pub started_at: Option<String>,
@@ -55,12 +56,8 @@ impl JobRow {
     }
 
     pub fn is_terminal(&self) -> bool {
-        is_terminal(&self.status)
+        self.status.is_terminal()
     }
-}
-
-pub fn is_terminal(status: &str) -> bool {
-    matches!(status, "done" | "failed" | "cancelled" | "interrupted")
 }
 
 /// Result of an insert.
@@ -97,8 +94,8 @@ pub async fn insert(
     let res = sqlx::query(
         "INSERT INTO jobs (owner_id, target, configuration, request_json, gains_json, poles_json, duration_s,
             status, idempotency_key, request_sha256, created_at)
-         SELECT ?1, ?2, ?3, ?4, ?5, ?6, ?7, 'queued', ?8, ?9, ?10
-         WHERE (SELECT COUNT(*) FROM jobs WHERE owner_id = ?1 AND target = ?2 AND status = 'queued') < ?11",
+         SELECT ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?12, ?8, ?9, ?10
+         WHERE (SELECT COUNT(*) FROM jobs WHERE owner_id = ?1 AND target = ?2 AND status = ?12) < ?11",
     )
     .bind(owner)
     .bind(sub.target.name())
@@ -111,6 +108,7 @@ pub async fn insert(
     .bind(&hash)
     .bind(db::now())
     .bind(queued_limit)
+    .bind(JobStatus::Queued)
     .execute(pool)
     .await;
     match res {
@@ -164,7 +162,7 @@ pub async fn get(pool: &SqlitePool, id: i64) -> ApiResult<Option<JobRow>> {
 pub async fn list(
     pool: &SqlitePool,
     visible_to: Option<i64>,
-    status: Option<&str>,
+    status: Option<JobStatus>,
     limit: i64,
 ) -> ApiResult<Vec<JobRow>> {
     let sql = format!(
@@ -183,13 +181,14 @@ pub async fn list(
 /// Queued -> running. False if the job is no longer queued or (for a rig) another
 /// job runs there: the unique index refuses it, whatever the caller believed.
 pub async fn mark_running(pool: &SqlitePool, id: i64) -> ApiResult<bool> {
-    let res = sqlx::query(
-        "UPDATE jobs SET status = 'running', started_at = ? WHERE id = ? AND status = 'queued'",
-    )
-    .bind(db::now())
-    .bind(id)
-    .execute(pool)
-    .await;
+    let res =
+        sqlx::query("UPDATE jobs SET status = ?1, started_at = ?2 WHERE id = ?3 AND status = ?4")
+            .bind(JobStatus::Running)
+            .bind(db::now())
+            .bind(id)
+            .bind(JobStatus::Queued)
+            .execute(pool)
+            .await;
     match res {
         Ok(r) => Ok(r.rows_affected() == 1),
         Err(sqlx::Error::Database(e)) if e.is_unique_violation() => Ok(false),
@@ -198,14 +197,28 @@ pub async fn mark_running(pool: &SqlitePool, id: i64) -> ApiResult<bool> {
 }
 
 /// How a job ended.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Outcome<'a> {
-    pub status: &'static str,
+    pub status: JobStatus,
     pub stopped: Option<Stopped>,
     pub metrics: Option<Metrics>,
     pub telemetry: Option<serde_json::Value>,
     pub error: Option<String>,
     pub recording: Option<&'a Recording>,
+}
+
+impl Outcome<'_> {
+    /// An end with nothing more to record than its status.
+    pub fn new(status: JobStatus) -> Self {
+        Self {
+            status,
+            stopped: None,
+            metrics: None,
+            telemetry: None,
+            error: None,
+            recording: None,
+        }
+    }
 }
 
 /// Record the end of a running (or queued, for a cancel) job and its recording, in
@@ -226,8 +239,8 @@ pub async fn finish(pool: &SqlitePool, id: i64, out: Outcome<'_>) -> ApiResult<b
     let telemetry = out.telemetry.map(|t| t.to_string());
     let mut tx = pool.begin().await?;
     let r = sqlx::query(
-        "UPDATE jobs SET status = ?, finished_at = ?, stopped_json = ?, metrics_json = ?, telemetry_json = ?, error = ?
-         WHERE id = ? AND status IN ('queued', 'running')",
+        "UPDATE jobs SET status = ?1, finished_at = ?2, stopped_json = ?3, metrics_json = ?4, telemetry_json = ?5, error = ?6
+         WHERE id = ?7 AND status IN (?8, ?9)",
     )
     .bind(out.status)
     .bind(db::now())
@@ -236,6 +249,8 @@ pub async fn finish(pool: &SqlitePool, id: i64, out: Outcome<'_>) -> ApiResult<b
     .bind(telemetry)
     .bind(out.error)
     .bind(id)
+    .bind(JobStatus::Queued)
+    .bind(JobStatus::Running)
     .execute(&mut *tx)
     .await?;
     if r.rows_affected() == 0 {
@@ -296,10 +311,12 @@ pub async fn recording(pool: &SqlitePool, id: i64) -> ApiResult<Option<Recording
 /// At start: whatever was running when the server stopped did not finish.
 pub async fn interrupt_running(pool: &SqlitePool) -> ApiResult<u64> {
     Ok(sqlx::query(
-        "UPDATE jobs SET status = 'interrupted', finished_at = ?, error = 'the server stopped during the run'
-         WHERE status = 'running'",
+        "UPDATE jobs SET status = ?1, finished_at = ?2, error = 'the server stopped during the run'
+         WHERE status = ?3",
     )
+    .bind(JobStatus::Interrupted)
     .bind(db::now())
+    .bind(JobStatus::Running)
     .execute(pool)
     .await?
     .rows_affected())

@@ -1,6 +1,7 @@
 //! A job as the API shows it (docs/api.md, `GET /api/jobs/{id}`).
 
 use super::store::{self, JobRow};
+use super::JobStatus;
 use crate::lab::error::{ApiError, ApiResult};
 use crate::lab::Lab;
 use serde_json::{json, Value};
@@ -13,13 +14,14 @@ fn parse_opt(s: &Option<String>) -> Value {
 
 /// Position in its queue (0 = next) and estimated start, while queued.
 async fn queue_place(lab: &Lab, job: &JobRow) -> ApiResult<(Value, Value)> {
-    if job.status != "queued" {
+    if job.status != JobStatus::Queued {
         return Ok((Value::Null, Value::Null));
     }
     let place = if job.target == "virtual" {
         let ahead: i64 = sqlx::query_scalar(
-            "SELECT COUNT(*) FROM jobs WHERE target = 'virtual' AND status = 'queued' AND id < ?",
+            "SELECT COUNT(*) FROM jobs WHERE target = 'virtual' AND status = ? AND id < ?",
         )
+        .bind(JobStatus::Queued)
         .bind(job.id)
         .fetch_one(&lab.db)
         .await?;

@@ -7,6 +7,7 @@ pub mod rt_rig;
 pub mod slots;
 
 use crate::lab::error::{ApiError, ApiResult};
+use crate::lab::job_status::JobStatus;
 use driver::RigDriver;
 use rt_loop::RigParams;
 use serde::Serialize;
@@ -196,11 +197,11 @@ pub async fn view(db: &SqlitePool, name: &str) -> ApiResult<RigView> {
     .await?;
     let (name, backend, device, params_file, status, open_queue) =
         row.ok_or_else(|| ApiError::not_found("rig"))?;
-    let running_job =
-        sqlx::query_scalar("SELECT id FROM jobs WHERE target = ? AND status = 'running'")
-            .bind(&name)
-            .fetch_optional(db)
-            .await?;
+    let running_job = sqlx::query_scalar("SELECT id FROM jobs WHERE target = ? AND status = ?")
+        .bind(&name)
+        .bind(JobStatus::Running)
+        .fetch_optional(db)
+        .await?;
     Ok(RigView {
         queued: queue::queued_count(db, &name).await?,
         current_slot: slots::current_slot(db, &name).await?,

@@ -4,6 +4,7 @@
 
 use crate::db;
 use crate::lab::error::ApiResult;
+use crate::lab::job_status::JobStatus;
 use sqlx::SqlitePool;
 use std::collections::BTreeMap;
 
@@ -46,11 +47,13 @@ pub fn round_robin(queued: &[QueuedJob], last_start: &BTreeMap<i64, String>) -> 
 
 /// The rig's queued jobs in the order they will start (open queue).
 pub async fn ordered(pool: &SqlitePool, rig: &str) -> ApiResult<Vec<QueuedJob>> {
-    let queued: Vec<QueuedJob> =
-        sqlx::query_as("SELECT id, owner_id, duration_s FROM jobs WHERE target = ? AND status = 'queued' ORDER BY id")
-            .bind(rig)
-            .fetch_all(pool)
-            .await?;
+    let queued: Vec<QueuedJob> = sqlx::query_as(
+        "SELECT id, owner_id, duration_s FROM jobs WHERE target = ? AND status = ? ORDER BY id",
+    )
+    .bind(rig)
+    .bind(JobStatus::Queued)
+    .fetch_all(pool)
+    .await?;
     let last: Vec<(i64, String)> = sqlx::query_as(
         "SELECT owner_id, MAX(started_at) FROM jobs WHERE target = ? AND started_at IS NOT NULL GROUP BY owner_id",
     )
@@ -62,12 +65,12 @@ pub async fn ordered(pool: &SqlitePool, rig: &str) -> ApiResult<Vec<QueuedJob>> 
 
 /// Seconds until the running job on the rig ends (0 if none).
 async fn running_remaining_s(pool: &SqlitePool, rig: &str) -> ApiResult<f64> {
-    let row: Option<(Option<String>, f64)> = sqlx::query_as(
-        "SELECT started_at, duration_s FROM jobs WHERE target = ? AND status = 'running'",
-    )
-    .bind(rig)
-    .fetch_optional(pool)
-    .await?;
+    let row: Option<(Option<String>, f64)> =
+        sqlx::query_as("SELECT started_at, duration_s FROM jobs WHERE target = ? AND status = ?")
+            .bind(rig)
+            .bind(JobStatus::Running)
+            .fetch_optional(pool)
+            .await?;
     Ok(match row {
         Some((Some(started), d)) => {
             let elapsed = db::parse_time(&started)
@@ -91,8 +94,9 @@ pub async fn place(pool: &SqlitePool, rig: &str, id: i64) -> ApiResult<Option<(u
 
 pub async fn queued_count(pool: &SqlitePool, rig: &str) -> ApiResult<i64> {
     Ok(
-        sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE target = ? AND status = 'queued'")
+        sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE target = ? AND status = ?")
             .bind(rig)
+            .bind(JobStatus::Queued)
             .fetch_one(pool)
             .await?,
     )
