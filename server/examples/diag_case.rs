@@ -15,6 +15,9 @@ fn main() {
         Some("cart_forcing") => Kind::CartForcing,
         _ => Kind::Gantry,
     };
+    if a.get(1).map(String::as_str) == Some("file") {
+        return file(a.get(2).map(String::as_str).unwrap_or(""));
+    }
     if a.get(1).map(String::as_str) == Some("batch") {
         let n: u64 = a.get(2).and_then(|s| s.parse().ok()).unwrap_or(3);
         return batch(n);
@@ -115,4 +118,72 @@ fn truth_score(case: &server::diagnosis::generator::Case) {
     let cost: f64 = prob.residuals(&model).iter().map(|v| v * v).sum();
     let ncost: f64 = prob.residuals(&prob.nominal).iter().map(|v| v * v).sum();
     println!("truth: held-out {held:.3}, train cost {cost:.1} (nominal {ncost:.1})");
+}
+
+/// A recording on disk (REC.csv with REC.json, and REC.answer.json when there is
+/// one): every horizon of the ladder with its floor's parts, the declared model's
+/// and (with an answer) the true model's held-out score on it.
+fn file(path: &str) {
+    use server::diagnosis::data::Data;
+    use server::diagnosis::replay::{predict, Model};
+    use server::diagnosis::Setup;
+    let rec = match rt_loop::recording::Recording::read(std::path::Path::new(path)) {
+        Ok(r) => r,
+        Err(e) => return eprintln!("{e}"),
+    };
+    let Ok(data) = Data::new(&rec, &RigParams::default()) else {
+        return;
+    };
+    let truth: Vec<rt_loop::effects::NamedEffect> =
+        std::fs::read_to_string(path.replace(".csv", ".answer.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| serde_json::from_value(v["effects"].clone()).ok())
+            .unwrap_or_default();
+    let setup = Setup::new(&data, &opts());
+    let nominal = server::diagnosis::nominal_model(&data);
+    let true_model = Model {
+        params: data.params.clone(),
+        effects: rt_loop::effects::Effects::from_named(&truth).unwrap_or_default(),
+    };
+    println!("truth {truth:?}");
+    let (hs, split) = server::diagnosis::horizons::ladder(&data, opts().train_fraction);
+    let stride = (split / opts().points_per_signal.max(1)).max(1);
+    let held = split..data.len();
+    for &hn in &hs {
+        let h = &server::diagnosis::horizons::Horizon::new(
+            &data, &nominal, hn, split, stride, setup.opts,
+        );
+        let score = |m: &Model| {
+            let p = predict(&data, m, h.method, held.clone(), setup.opts);
+            let e = h.rms_per_signal(&data, &p, held.clone());
+            e.iter()
+                .zip(&h.floors)
+                .map(|(e, (_, f))| format!("{:.2}", e / f))
+                .collect::<Vec<_>>()
+                .join("/")
+        };
+        let parts: Vec<String> = h
+            .parts
+            .iter()
+            .map(|(s, p)| {
+                format!(
+                    "{}[{:.2e} {:.2e} {:.2e} {:.2e}]",
+                    s.name(),
+                    p[0],
+                    p[1],
+                    p[2],
+                    p[3]
+                )
+            })
+            .collect();
+        println!(
+            "h {:.3} s train {:.2}  held nominal {}  truth {}  {}",
+            h.samples as f64 * data.dt,
+            h.nominal_train,
+            score(&nominal),
+            score(&true_model),
+            parts.join(" ")
+        );
+    }
 }

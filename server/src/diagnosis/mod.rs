@@ -19,17 +19,21 @@ pub mod candidates;
 pub mod data;
 pub mod fit;
 pub mod generator;
+pub mod horizons;
 pub mod identify;
 pub mod locate;
 pub mod noise;
 pub mod plot;
 pub mod replay;
 pub mod report;
+pub mod resid;
 pub mod select;
 
 use candidates::{separating_experiment, Candidate};
 use data::{Data, DataError, Signal};
+use horizons::Horizon;
 use locate::Window;
+use rayon::prelude::*;
 use replay::{predict, Method, Model, Opts, Prediction};
 use report::{round_sig, Alternative, Finding, Fit, Report, Verdict};
 use rt_loop::effects::Effects;
@@ -143,23 +147,24 @@ pub fn diagnose(
     let beyond_noise =
         select::combined_score(&sel.nominal.held, &verdict_floors) > opts.significance;
     let significant = beyond_noise || explains;
-    let verdict = if !significant {
-        Verdict::NoSignificantMismatch
-    } else if sel.steps.is_empty() {
-        Verdict::Unexplained
-    } else {
-        Verdict::Explained
+    // Explained only when the corrected model is down near the floor: a remainder
+    // above the significance the nominal model is held to is a mismatch the
+    // vocabulary leaves, whatever share a candidate removed.
+    let verdict = match sel.steps.last() {
+        _ if !significant => Verdict::NoSignificantMismatch,
+        Some(s) if s.model.score <= opts.significance => Verdict::Explained,
+        _ => Verdict::Unexplained,
     };
     if verdict == Verdict::Unexplained {
         annotate_correlates(&data, &nominal_full, &mut windows);
     }
-    let findings = if verdict == Verdict::Explained {
+    let findings = if significant {
         findings(&prob, &cands, &sel, &windows)
     } else {
         Vec::new()
     };
-    let final_model = match (verdict, sel.steps.last()) {
-        (Verdict::Explained, Some(s)) => s.model.clone(),
+    let final_model = match (significant, sel.steps.last()) {
+        (true, Some(s)) => s.model.clone(),
         _ => sel.nominal.clone(),
     };
     let corrected_model = prob.model(&cands, &final_model.terms);
@@ -169,11 +174,26 @@ pub fn diagnose(
         after: errors(&final_model),
         held_out: true,
     };
+    let remaining = (verdict == Verdict::Unexplained).then(|| report::Remaining {
+        floors: round_sig(final_model.score),
+        nominal_floors: round_sig(sel.nominal.score),
+        removed: round_sig(
+            (1.0 - final_model.score / sel.nominal.score.max(1e-12)).clamp(0.0, 1.0),
+        ),
+        windows: {
+            let mut w = locate::windows(&data, &corrected_full, &floor_values, 4);
+            annotate_correlates(&data, &corrected_full, &mut w);
+            w
+        },
+    });
     let report = Report {
         verdict,
         mismatch: if significant { windows } else { Vec::new() },
         diagnosis: findings,
         fit,
+        residual_analysis: resid::analyse(&data, &nominal_full),
+        horizons: horizon_ladder(&data, &nominal, &setup, opts),
+        remaining,
     };
     let traces = traces(&data, &nominal_full, &corrected_full, split);
     let mut ranking = vec![("nominal".to_string(), BTreeMap::new(), sel.nominal.score)];
@@ -382,7 +402,15 @@ fn findings(
                     })
                 })
                 .collect();
-            Some(list.join(" | "))
+            // One text per distinct experiment: look-alikes that the same experiment
+            // separates share it.
+            let mut seen: Vec<String> = Vec::new();
+            for e in list {
+                if !seen.contains(&e) {
+                    seen.push(e);
+                }
+            }
+            Some(seen.join(" | "))
         };
         out.push(Finding {
             effect: c.effect.to_string(),
@@ -427,4 +455,38 @@ fn traces(data: &Data, nominal: &Prediction, corrected: &Prediction, split: usiz
         signals,
         held_out_from_s: split as f64 * data.dt,
     }
+}
+
+/// The ladder of horizons with their measured floors and the declared model's
+/// held-out error on each (the report's `horizons`).
+fn horizon_ladder(
+    data: &Data,
+    nominal: &Model,
+    setup: &Setup,
+    opts: &Options,
+) -> Vec<report::HorizonFloor> {
+    let (hs, split) = horizons::ladder(data, opts.train_fraction.clamp(0.2, 0.9));
+    let stride = (split / opts.points_per_signal.max(1)).max(1);
+    let n = data.len();
+    hs.par_iter()
+        .map(|&h| {
+            let hz = Horizon::new(data, nominal, h, split, stride, setup.opts);
+            let p = predict(data, nominal, hz.method, split..n, setup.opts);
+            let e = hz.rms_per_signal(data, &p, split..n);
+            report::HorizonFloor {
+                horizon_s: round_sig(h as f64 * data.dt),
+                floor: hz
+                    .floors
+                    .iter()
+                    .map(|(s, f)| (s.name().to_string(), round_sig(*f)))
+                    .collect(),
+                nominal: data
+                    .signals()
+                    .iter()
+                    .zip(e)
+                    .map(|(s, v)| (s.name().to_string(), round_sig(v)))
+                    .collect(),
+            }
+        })
+        .collect()
 }

@@ -89,6 +89,9 @@ pub struct Opts {
     /// A whole run's initial position and angle moved by this many standard
     /// deviations of their quantisation (the first sample is only known to a count).
     pub initial_shift: f64,
+    /// Added to every segment's start state (x m, xd m/s, theta rad, thd rad/s):
+    /// the probe of a start state's sensitivity.
+    pub start_delta: [f64; 4],
 }
 
 impl Default for Opts {
@@ -99,6 +102,7 @@ impl Default for Opts {
             state_perturbation: 0.0,
             position_perturbation: 0.0,
             initial_shift: 0.0,
+            start_delta: [0.0; 4],
         }
     }
 }
@@ -230,6 +234,18 @@ fn run(
         let hist = ((e.actuator_delay_s + 8.0 * e.actuator_lag_s) / dt).ceil() as usize + 2;
         let a = from.saturating_sub(hist);
         plant.prime_command_history(&data.u[a..from], dt);
+    }
+    let d = o.start_delta;
+    if d.iter().any(|v| *v != 0.0) {
+        let s = &mut plant.state;
+        s[X] += d[0];
+        s[XM] += d[0];
+        s[XD] += d[1];
+        s[XMD] += d[1];
+        if has_rod {
+            s[TH] += d[2];
+            s[THD] += d[3];
+        }
     }
     let act = Actuator::new(p);
     let mut ctrl: Option<Box<dyn Controller>> = match (&data.controller, closed) {

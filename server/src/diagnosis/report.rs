@@ -1,6 +1,7 @@
 //! The mismatch report of recording-format.md, and its human-readable summary.
 
 use super::locate::Window;
+use super::resid::{describe, ResidualTest};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -52,6 +53,43 @@ pub struct Report {
     pub mismatch: Vec<Window>,
     pub diagnosis: Vec<Finding>,
     pub fit: Fit,
+    /// The declared model's residuals tested for whiteness and for correlation
+    /// with the input, per signal (`resid`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub residual_analysis: Vec<ResidualTest>,
+    /// The ladder of prediction horizons: each horizon's measured noise floor and
+    /// the declared model's held-out error on it, start states refined.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub horizons: Vec<HorizonFloor>,
+    /// For a mismatch the vocabulary leaves unexplained: how much is left after
+    /// the best correction, and where.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub remaining: Option<Remaining>,
+}
+
+/// One horizon of the ladder, as reported.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HorizonFloor {
+    /// Prediction horizon (s).
+    pub horizon_s: f64,
+    /// Noise floor per signal (m, rad): measurement, start states within their
+    /// standard error, parameters within tolerance and integrator, in quadrature.
+    pub floor: BTreeMap<String, f64>,
+    /// The declared model's held-out RMS error per signal (m, rad).
+    pub nominal: BTreeMap<String, f64>,
+}
+
+/// What an unexplained mismatch leaves.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Remaining {
+    /// Held-out error of the best corrected model, in noise floors (signals
+    /// combined; the nominal model's is `nominal_floors`).
+    pub floors: f64,
+    pub nominal_floors: f64,
+    /// Share of the nominal's held-out error the best correction removed.
+    pub removed: f64,
+    /// Where the corrected model still misses.
+    pub windows: Vec<Window>,
 }
 
 impl Report {
@@ -100,11 +138,32 @@ impl Report {
                 s.push_str(&format!("   to tell them apart: {e}\n"));
             }
         }
+        if let Some(r) = &self.remaining {
+            s.push_str(&format!(
+                "Left unexplained: {:.1} noise floors on the held-out part (the declared model \
+                 {:.1}; the best correction removed {:.0} % of the error).\n",
+                r.floors,
+                r.nominal_floors,
+                100.0 * r.removed
+            ));
+            for w in &r.windows {
+                s.push_str(&format!(
+                    "  still missing {:>7.3}-{:<7.3} s  {:<5}  score {:>6.1}  {}\n",
+                    w.t_start, w.t_end, w.signal, w.score, w.note
+                ));
+            }
+        }
         s.push_str(&format!(
             "Held-out RMS error: before {}; after {}.\n",
             errs(&self.fit.before),
             errs(&self.fit.after)
         ));
+        for t in &self.residual_analysis {
+            s.push_str(&format!(
+                "Residuals of the declared model, {}\n",
+                describe(t)
+            ));
+        }
         if self.mismatch.is_empty() {
             s.push_str("No window of the nominal replay exceeds the noise floor.\n");
         } else {
