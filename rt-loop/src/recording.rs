@@ -118,14 +118,32 @@ pub struct Recording {
     pub extra: Vec<(String, Vec<f64>)>,
 }
 
-/// The sidecar path that goes with a CSV path (`NAME.csv` -> `NAME.json`).
+/// The sidecar path that goes with a CSV path (`NAME.csv` or `NAME.csv.gz` ->
+/// `NAME.json`).
 pub fn sidecar_path(csv: &Path) -> PathBuf {
-    csv.with_extension("json")
+    if is_gzip(csv) {
+        csv.with_extension("").with_extension("json")
+    } else {
+        csv.with_extension("json")
+    }
 }
 
-/// The CSV path that goes with a sidecar path.
+/// The CSV path that goes with a sidecar path: `NAME.csv`, or `NAME.csv.gz` when
+/// only that exists.
 pub fn csv_path(json: &Path) -> PathBuf {
-    json.with_extension("csv")
+    let plain = json.with_extension("csv");
+    let gz = json.with_extension("csv.gz");
+    if !plain.exists() && gz.exists() {
+        gz
+    } else {
+        plain
+    }
+}
+
+/// Whether a path names a gzip-compressed CSV (`.gz`).
+fn is_gzip(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("gz"))
 }
 
 impl Recording {
@@ -161,7 +179,8 @@ impl Recording {
         }
     }
 
-    /// Read `NAME.csv` and the `NAME.json` beside it (either path may be given).
+    /// Read `NAME.csv` (or gzip-compressed `NAME.csv.gz`) and the `NAME.json` beside
+    /// it (either path may be given).
     pub fn read(path: &Path) -> Result<Self, RecordingError> {
         let (csv, json) = if path.extension().is_some_and(|e| e == "json") {
             (csv_path(path), path.to_path_buf())
@@ -172,11 +191,14 @@ impl Recording {
             .map_err(|e| RecordingError::Io(format!("{}: {e}", json.display())))?;
         let file = std::fs::File::open(&csv)
             .map_err(|e| RecordingError::Io(format!("{}: {e}", csv.display())))?;
-        Self::from_reader(
-            &side,
-            std::io::BufReader::new(file),
-            &csv.display().to_string(),
-        )
+        let name = csv.display().to_string();
+        let file = std::io::BufReader::new(file);
+        if is_gzip(&csv) {
+            // A corrupt stream surfaces as a read error of the CSV, naming the file.
+            Self::from_reader(&side, flate2::bufread::MultiGzDecoder::new(file), &name)
+        } else {
+            Self::from_reader(&side, file, &name)
+        }
     }
 
     /// Parse a sidecar text and a CSV stream; `name` labels errors.
@@ -215,7 +237,20 @@ impl Recording {
             .clone();
         let col = |n: &str| headers.iter().position(|h| h == n);
         let need = |n: &str| col(n).ok_or_else(|| err(1, format!("missing required column `{n}`")));
-        let (it, ix, ith, iu) = (need("t")?, need("x")?, need("theta")?, need("u")?);
+        // A cart-only axis may have no angle sensor at all: its angle reads 0.
+        let ith = match (col("theta"), meta.configuration) {
+            (None, Configuration::CartOnly) => None,
+            (None, _) => {
+                return Err(err(
+                    1,
+                    "missing required column `theta` (only a cart_only recording, with the \
+                     rod removed, may leave it out)"
+                        .into(),
+                ))
+            }
+            (Some(i), _) => Some(i),
+        };
+        let (it, ix, iu) = (need("t")?, need("x")?, need("u")?);
         let (ir, ixd, ithd) = (col("r"), col("xd"), col("thd"));
         let known = ["t", "x", "theta", "u", "r", "xd", "thd"];
         let extra_idx: Vec<usize> = (0..headers.len())
@@ -261,7 +296,10 @@ impl Recording {
             }
             rec.t.push(t);
             rec.x.push(cell(ix)?);
-            rec.theta.push(cell(ith)?);
+            rec.theta.push(match ith {
+                Some(i) => cell(i)?,
+                None => 0.0,
+            });
             rec.u.push(cell(iu)?);
             if let (Some(i), Some(v)) = (ir, rec.r.as_mut()) {
                 v.push(cell(i)?);
@@ -374,6 +412,43 @@ mod tests {
             Recording::from_reader(&rec.sidecar_json(), rec.csv_string().as_bytes(), "b").unwrap();
         assert_eq!(again.theta, rec.theta);
         assert_eq!(again.extra, rec.extra);
+    }
+
+    #[test]
+    fn reads_gzip_csv_with_its_sidecar_beside_it() {
+        use std::io::Write;
+        let dir = std::env::temp_dir().join(format!("rec-gz-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let csv = dir.join("run.csv.gz");
+        let mut gz = flate2::write::GzEncoder::new(
+            std::fs::File::create(&csv).unwrap(),
+            flate2::Compression::default(),
+        );
+        gz.write_all(b"t,x,theta,u\n0,0.001,0.1,0\n0.0005,0.002,0.1,0.5\n")
+            .unwrap();
+        gz.finish().unwrap();
+        assert_eq!(sidecar_path(&csv), dir.join("run.json"));
+        std::fs::write(dir.join("run.json"), SIDE).unwrap();
+        // Either path finds the other.
+        for p in [csv.clone(), dir.join("run.json")] {
+            let rec = Recording::read(&p).unwrap();
+            assert_eq!(rec.x, [0.001, 0.002]);
+            assert_eq!(rec.u, [0.0, 0.5]);
+        }
+        // A file that is not gzip says which file and that it cannot be read.
+        std::fs::write(&csv, "t,x,theta,u\n0,0,0,0\n").unwrap();
+        let e = Recording::read(&csv).unwrap_err().to_string();
+        assert!(e.contains("run.csv.gz"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_cart_only_axis_may_have_no_angle_column() {
+        let side = r#"{"experiment": "open_loop", "configuration": "cart_only",
+            "sample_rate_hz": 1000}"#;
+        let rec =
+            Recording::from_reader(side, "t,x,u\n0,0,0\n0.001,0,1\n".as_bytes(), "a").unwrap();
+        assert_eq!(rec.theta, [0.0, 0.0]);
     }
 
     #[test]
