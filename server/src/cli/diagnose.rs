@@ -17,7 +17,8 @@ use std::time::Instant;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// The recording: REC.csv (its sidecar REC.json is read from beside it).
+    /// The recording: REC.csv or REC.csv.gz (its sidecar REC.json is read from
+    /// beside it), at 50 Hz to 10 kHz.
     #[arg(required_unless_present = "generated")]
     pub recording: Option<PathBuf>,
     /// Print the mismatch report as JSON (recording-format.md) instead of the summary.
@@ -86,6 +87,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&out.report)?);
     } else {
         print!("{}", out.report.summary());
+        // What the recording showed the declared model to get wrong about itself
+        // (another axis's encoder, force or travel), and what was used instead.
+        if let Ok(d) = crate::diagnosis::data::Data::new(&rec, &base) {
+            for a in &d.adjustments {
+                println!("Input: {a}.");
+            }
+        }
         println!(
             "Replay: {}; noise floor {}; {} replays in {elapsed:.2} s.",
             out.method.describe(1.0 / rec.meta.sample_rate_hz),

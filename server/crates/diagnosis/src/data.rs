@@ -52,8 +52,41 @@ pub struct Data {
     /// Standard error of the local fit's velocity (m/s, rad/s) for white noise of
     /// the encoders' quantisation.
     pub velocity_sigma: [f64; 2],
-    /// Standard deviation of a position reading's quantisation (m, rad).
+    /// Standard deviation of a position reading's error, quantisation and white
+    /// noise together (m, rad).
     pub position_sigma: [f64; 2],
+    /// How each position signal's quantisation step is known (x, theta).
+    pub quantisation: [Quantisation; 2],
+    /// Declared values the recording contradicts and what was used instead, one
+    /// sentence each (for the report's reader).
+    pub adjustments: Vec<String>,
+}
+
+/// Sample rates (Hz) a recording may have.
+pub const SAMPLE_RATE_RANGE_HZ: std::ops::RangeInclusive<f64> = 50.0..=10_000.0;
+
+/// How a signal's quantisation step is known.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Quantisation {
+    /// Declared in the sidecar's `model` (m or rad per count).
+    Declared(f64),
+    /// Not declared: the rig's value, and the recorded values sit on its grid.
+    Inherited(f64),
+    /// Not declared, and the recorded values sit on another grid: its step.
+    Found(f64),
+    /// Not declared and no grid in the values (an analogue or interpolated
+    /// sensor): no quantisation, the floor is the measured white noise.
+    Continuous,
+}
+
+impl Quantisation {
+    /// The step (m or rad per count); 0 for a continuous signal.
+    pub fn step(self) -> f64 {
+        match self {
+            Quantisation::Declared(q) | Quantisation::Inherited(q) | Quantisation::Found(q) => q,
+            Quantisation::Continuous => 0.0,
+        }
+    }
 }
 
 /// Half width (s) of the local cubic fit that estimates the state at a sample.
@@ -62,6 +95,17 @@ pub const STATE_WINDOW_S: f64 = 0.04;
 impl Data {
     /// Prepare a recording against the rig `base` (the sidecar's overrides applied).
     pub fn new(rec: &Recording, base: &RigParams) -> Result<Self, DataError> {
+        let rate = rec.meta.sample_rate_hz;
+        if !SAMPLE_RATE_RANGE_HZ.contains(&rate) {
+            return Err(DataError::Field {
+                field: "sample_rate_hz".into(),
+                reason: format!(
+                    "{rate} Hz is outside the {}-{} Hz the diagnosis accepts",
+                    SAMPLE_RATE_RANGE_HZ.start(),
+                    SAMPLE_RATE_RANGE_HZ.end()
+                ),
+            });
+        }
         let n = rec.len();
         if n < 200 {
             return Err(DataError::Field {
@@ -69,19 +113,33 @@ impl Data {
                 reason: format!("{n} samples are too few to diagnose (need at least 200)"),
             });
         }
-        let exp = Experiment::from_recording(rec, base)?;
+        let mut exp = Experiment::from_recording(rec, base)?;
         let dt = exp.params.dt();
         let t0 = rec.t[0];
         let t: Vec<f64> = rec.t.iter().map(|v| v - t0).collect();
-        // The format says one row per control sample; a wildly different spacing means
-        // a wrong sample rate in the sidecar.
-        let mean_dt = t[n - 1] / (n - 1) as f64;
-        if (mean_dt - dt).abs() > 0.05 * dt {
-            return Err(DataError::Field {
-                field: "sample_rate_hz".into(),
-                reason: format!("the rows are {mean_dt:.6} s apart but the sidecar says {dt:.6} s"),
-            });
-        }
+        check_grid(&t, dt)?;
+        let declared = |key: &str| rec.meta.model.as_ref().is_some_and(|m| m.contains_key(key));
+        let has_rod = exp.configuration != Configuration::CartOnly && exp.params.mp > 0.0;
+        let mut adjustments = Vec::new();
+        let quantisation = [
+            resolve_quantisation(
+                &rec.x,
+                declared("x_resolution_m").then_some(exp.params.x_resolution_m),
+                exp.params.x_resolution_m,
+            ),
+            resolve_quantisation(
+                &rec.theta,
+                declared("theta_counts_per_rev")
+                    .then(|| counts_step(exp.params.theta_counts_per_rev)),
+                if has_rod {
+                    counts_step(exp.params.theta_counts_per_rev)
+                } else {
+                    0.0
+                },
+            ),
+        ];
+        apply_quantisation(&mut exp.params, quantisation, &mut adjustments);
+        fit_limits(&mut exp.params, rec, &declared, &mut adjustments);
         let (controller, reference) = match &exp.drive {
             Drive::Closed {
                 controller,
@@ -111,7 +169,6 @@ impl Data {
         let xd = centred_slope(&rec.x, dt, half);
         let thd = centred_slope(&rec.theta, dt, half);
         let state_half = ((STATE_WINDOW_S / dt).round() as usize).max(3);
-        let has_rod = exp.configuration != Configuration::CartOnly && exp.params.mp > 0.0;
         let spread = rec.theta.iter().fold(f64::MIN, |a, &b| a.max(b))
             - rec.theta.iter().fold(f64::MAX, |a, &b| a.min(b));
         Ok(Self {
@@ -133,37 +190,49 @@ impl Data {
             state_half,
             velocity_sigma: [0.0; 2],
             position_sigma: [0.0; 2],
+            quantisation,
+            adjustments,
         }
         .with_velocity_sigma())
     }
 
     fn with_velocity_sigma(mut self) -> Self {
-        let k = cubic_slope_sigma(self.state_half, self.dt) / 12f64.sqrt();
-        let q = [
-            self.encoder_step(Signal::X),
-            self.encoder_step(Signal::Theta),
-        ];
-        self.velocity_sigma = [k * q[0], k * q[1]];
-        self.position_sigma = [q[0] / 12f64.sqrt(), q[1] / 12f64.sqrt()];
+        let k = cubic_slope_sigma(self.state_half, self.dt);
+        let sx = self.measurement_sigma(Signal::X);
+        let st = self.measurement_sigma(Signal::Theta);
+        self.velocity_sigma = [k * sx, k * st];
+        self.position_sigma = [sx, st];
         self
+    }
+
+    /// Standard deviation (m, rad) of one reading's error: the quantisation's
+    /// `q / sqrt(12)` and the white noise beyond it measured in the data, in
+    /// quadrature. This is the recording's own floor whether or not it declares its
+    /// quantisation.
+    pub fn measurement_sigma(&self, s: Signal) -> f64 {
+        let q = self.encoder_step(s);
+        let white = super::noise::white_noise(self.signal(s));
+        ((q * q) / 12.0 + white * white).sqrt()
     }
 
     /// The encoder step of a signal: found in the data (the smallest gap between
     /// recorded values), or, when the signal never moved by a count (a cart held by
-    /// its stiction through a free decay), the step its rig declares; a reading that
-    /// stays on one count still carries that count's uncertainty.
+    /// its stiction through a free decay), the step resolved for it (declared, or the
+    /// rig's); a reading that stays on one count still carries that count's
+    /// uncertainty. 0 for a continuous signal.
     pub fn encoder_step(&self, s: Signal) -> f64 {
+        let resolved = match s {
+            Signal::X => self.quantisation[0],
+            Signal::Theta => self.quantisation[1],
+        };
+        if resolved == Quantisation::Continuous {
+            return 0.0;
+        }
         let found = super::noise::quantisation_step(self.signal(s));
         if found > 0.0 {
             return found;
         }
-        match s {
-            Signal::X => self.params.x_resolution_m,
-            Signal::Theta if self.params.theta_counts_per_rev > 0 => {
-                2.0 * std::f64::consts::PI / self.params.theta_counts_per_rev as f64
-            }
-            Signal::Theta => 0.0,
-        }
+        resolved.step()
     }
 
     pub fn len(&self) -> usize {
@@ -201,6 +270,169 @@ impl Data {
             Signal::X => &self.x,
             Signal::Theta => &self.theta,
         }
+    }
+}
+
+/// The rows must follow the sample grid `k dt`: jitter within half a period is a
+/// clock's, a gap of two periods a missing sample, a wrong mean spacing a wrong rate.
+fn check_grid(t: &[f64], dt: f64) -> Result<(), DataError> {
+    let n = t.len();
+    // The format says one row per control sample; a wildly different spacing means
+    // a wrong sample rate in the sidecar.
+    let mean_dt = t[n - 1] / (n - 1) as f64;
+    if (mean_dt - dt).abs() > 0.05 * dt {
+        return Err(DataError::Field {
+            field: "sample_rate_hz".into(),
+            reason: format!("the rows are {mean_dt:.6} s apart but the sidecar says {dt:.6} s"),
+        });
+    }
+    // Each row one period after the one before, within a clock's jitter: a gap of
+    // two periods is a missing sample, of none a repeated one.
+    if let Some(k) = (1..n).find(|&k| {
+        let gap = t[k] - t[k - 1];
+        !(0.5 * dt..=1.5 * dt).contains(&gap)
+    }) {
+        return Err(DataError::Field {
+            field: "t".into(),
+            reason: format!(
+                "line {} (t = {} s) comes {:.6} s after the row before, {:.2} sample periods \
+                 of {dt} s: rows must be one per sample, none missing or repeated",
+                k + 2,
+                t[k],
+                t[k] - t[k - 1],
+                (t[k] - t[k - 1]) / dt
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Step (rad) of an angle encoder of `counts` per turn; 0 for none.
+fn counts_step(counts: u32) -> f64 {
+    if counts == 0 {
+        0.0
+    } else {
+        2.0 * std::f64::consts::PI / counts as f64
+    }
+}
+
+/// Share of readings that must sit on a grid for the signal to be on it.
+const ON_GRID_SHARE: f64 = 0.95;
+
+/// Whether the readings `y` sit on a grid of step `q` through `y[0]` (each within
+/// a tenth of a step, allowing for the CSV's last digit).
+pub fn on_grid(y: &[f64], q: f64) -> bool {
+    if q <= 0.0 || y.is_empty() {
+        return false;
+    }
+    let y0 = y[0];
+    let hits = y
+        .iter()
+        .filter(|v| {
+            let c = (*v - y0) / q;
+            (c - c.round()).abs() < 0.1
+        })
+        .count();
+    hits as f64 >= ON_GRID_SHARE * y.len() as f64
+}
+
+/// How a position signal's quantisation is known: `declared` in the sidecar wins;
+/// otherwise the rig's `inherited` step if the readings sit on its grid, else the
+/// grid the readings sit on (its step refined over the whole range), else none.
+pub fn resolve_quantisation(y: &[f64], declared: Option<f64>, inherited: f64) -> Quantisation {
+    if let Some(q) = declared {
+        return Quantisation::Declared(q);
+    }
+    let moved = y.iter().any(|v| *v != y[0]);
+    if !moved || on_grid(y, inherited) {
+        // A signal that never moved shows no grid of its own.
+        return if inherited > 0.0 {
+            Quantisation::Inherited(inherited)
+        } else {
+            Quantisation::Continuous
+        };
+    }
+    let q0 = super::noise::quantisation_step(y);
+    if q0 <= 0.0 || !on_grid(y, q0) {
+        return Quantisation::Continuous;
+    }
+    // The smallest gap carries the CSV's rounding; the range over its count of
+    // steps does not.
+    let (lo, hi) = y
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+    let steps = ((hi - lo) / q0).round().max(1.0);
+    Quantisation::Found((hi - lo) / steps)
+}
+
+/// The replay quantises as the recording does.
+fn apply_quantisation(p: &mut RigParams, q: [Quantisation; 2], notes: &mut Vec<String>) {
+    match q[0] {
+        Quantisation::Found(step) => {
+            notes.push(format!(
+                "x_resolution_m not declared and the positions are not on the rig's {:.3e} m \
+                 grid: the {step:.3e} m grid found in them is used",
+                p.x_resolution_m
+            ));
+            p.x_resolution_m = step;
+        }
+        Quantisation::Continuous if p.x_resolution_m > 0.0 => {
+            notes.push(
+                "x_resolution_m not declared and the positions sit on no grid: no \
+                 quantisation, the floor is their measured noise"
+                    .into(),
+            );
+            p.x_resolution_m = 0.0;
+        }
+        _ => {}
+    }
+    match q[1] {
+        Quantisation::Found(step) => {
+            let counts = (2.0 * std::f64::consts::PI / step).round();
+            notes.push(format!(
+                "theta_counts_per_rev not declared and the angles are not on the rig's grid: \
+                 {counts} counts per turn found in them are used"
+            ));
+            p.theta_counts_per_rev = counts.min(u32::MAX as f64) as u32;
+        }
+        Quantisation::Continuous if p.theta_counts_per_rev > 0 => {
+            p.theta_counts_per_rev = 0;
+        }
+        _ => {}
+    }
+}
+
+/// Limits the recording shows to be wider than the rig's, when the sidecar does not
+/// declare them: another axis's force (the recorded command is already after its
+/// saturation and DAC) and travel. A replay must not clip what the rig did.
+fn fit_limits(
+    p: &mut RigParams,
+    rec: &Recording,
+    declared: &dyn Fn(&str) -> bool,
+    notes: &mut Vec<String>,
+) {
+    let u_max = rec.u.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let dac_max = p.dac_range_v * p.force_per_volt();
+    if !declared("force_limit_n") && u_max > p.force_limit_n.min(dac_max) * 1.001 {
+        notes.push(format!(
+            "force_limit_n not declared and the recorded command reaches {u_max:.4} N, above \
+             the rig's {:.4} N: no saturation and no DAC rounding in the replay",
+            p.force_limit_n
+        ));
+        p.force_limit_n = u_max * 1.001;
+        p.dac_range_v = p.force_limit_n / p.force_per_volt().max(1e-12);
+        if !declared("dac_bits") {
+            p.dac_bits = 0;
+        }
+    }
+    let x_max = rec.x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    if !declared("track_half_length_m") && x_max > p.track_half_length_m {
+        notes.push(format!(
+            "track_half_length_m not declared and the cart reaches {x_max:.4} m, beyond the \
+             rig's {:.4} m: the replay's end stops are moved out",
+            p.track_half_length_m
+        ));
+        p.track_half_length_m = 1.05 * x_max + 0.01;
     }
 }
 

@@ -3,5 +3,6 @@
 
 mod generator;
 mod identify;
+mod input;
 mod other_rig;
 mod recordings;

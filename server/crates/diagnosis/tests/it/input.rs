@@ -1,0 +1,207 @@
+//! Recordings as users have them: gzip-compressed, at any rate from 50 Hz to
+//! 10 kHz, with no quantisation declared, with no angle sensor; bad input refused
+//! with the field named.
+
+use diagnosis::data::{Data, DataError, Quantisation, Signal};
+use diagnosis::report::Verdict;
+use diagnosis::{diagnose, Options, Outcome};
+use rt_loop::effects::{Effects, NamedEffect};
+use rt_loop::params::FrictionLaw;
+use rt_loop::recording::Recording;
+use rt_loop::reference::Reference;
+use rt_loop::sim::{simulate, Experiment};
+use rt_loop::{Configuration, RigParams};
+use std::io::Write;
+
+/// A cart-only closed-loop sine run at `rate_hz` on an axis with `x_res` (m) encoder,
+/// `effect` concealed, written through the format with the sidecar declaring
+/// `model`; the rod's column all zeros.
+fn cart_run(
+    rate_hz: f64,
+    x_res: f64,
+    seconds: f64,
+    effect: Option<NamedEffect>,
+    model: &str,
+) -> Recording {
+    let params = RigParams {
+        mc: Some(1.6),
+        cart_friction: FrictionLaw::Linear,
+        b: 9.0,
+        x_resolution_m: x_res,
+        sample_rate_hz: rate_hz,
+        ..RigParams::default()
+    };
+    let mut exp = Experiment::state_feedback(
+        params,
+        Configuration::CartOnly,
+        [400.0, 40.0, 0.0, 0.0, -1200.0],
+        Reference::Sine {
+            amplitude: 0.04,
+            period: 2.0,
+        },
+        seconds,
+    );
+    if let Some(e) = effect {
+        exp.effects = Effects::from_named(&[e]).expect("effect");
+    }
+    let mut rec = simulate(&exp).recording;
+    rec.meta.model = serde_json::from_str(model).ok();
+    rec.meta.extra.remove("simulated_effects");
+    rec.xd = None;
+    rec.thd = None;
+    rec.theta.iter_mut().for_each(|v| *v = 0.0);
+    Recording::from_reader(&rec.sidecar_json(), rec.csv_string().as_bytes(), "input")
+        .expect("round trip through the format")
+}
+
+const AXIS: &str = r#"{"mc": 1.6, "cart_friction": "linear", "b": 9.0, "x_resolution_m": 2e-5}"#;
+/// The same axis declaring no quantisation.
+const AXIS_NO_Q: &str = r#"{"mc": 1.6, "cart_friction": "linear", "b": 9.0}"#;
+
+fn run(rec: &Recording) -> Outcome {
+    diagnose(rec, &RigParams::default(), &Options::default(), &|_, _| {}).expect("diagnosis")
+}
+
+fn gain_named(out: &Outcome, gain: f64) {
+    let first = out.report.diagnosis.first().expect("a finding");
+    assert_eq!(first.effect, "force_gain_error", "{}", out.report.summary());
+    let g = first.parameters["gain"];
+    assert!((g - gain).abs() < 0.25 * (1.0 - gain).abs(), "gain {g}");
+}
+
+fn gain(g: f64) -> Option<NamedEffect> {
+    Some(NamedEffect::new("force_gain_error", &[("gain", g)]))
+}
+
+#[test]
+fn fifty_hertz_and_ten_kilohertz_recordings_are_diagnosed() {
+    let slow = cart_run(50.0, 2e-5, 10.0, gain(0.8), AXIS);
+    assert_eq!(slow.len(), 501);
+    gain_named(&run(&slow), 0.8);
+    let fast = cart_run(10_000.0, 2e-5, 3.0, gain(0.8), AXIS);
+    gain_named(&run(&fast), 0.8);
+    let clean = run(&cart_run(10_000.0, 2e-5, 3.0, None, AXIS));
+    assert_eq!(
+        clean.report.verdict,
+        Verdict::NoSignificantMismatch,
+        "{}",
+        clean.report.summary()
+    );
+}
+
+#[test]
+fn rates_outside_50_hz_to_10_khz_are_refused_naming_the_field() {
+    for rate in [40.0, 20_000.0] {
+        let rec = cart_run(rate, 2e-5, 10.0, None, AXIS);
+        let e = Data::new(&rec, &RigParams::default()).unwrap_err();
+        assert!(
+            matches!(&e, DataError::Field { field, .. } if field == "sample_rate_hz"),
+            "{rate}: {e}"
+        );
+    }
+}
+
+#[test]
+fn a_missing_row_is_refused_naming_t() {
+    let mut rec = cart_run(1000.0, 2e-5, 2.0, None, AXIS);
+    for v in [&mut rec.t, &mut rec.x, &mut rec.theta, &mut rec.u] {
+        v.remove(700);
+    }
+    let e = Data::new(&rec, &RigParams::default()).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        matches!(&e, DataError::Field { field, .. } if field == "t") && msg.contains("line 702"),
+        "{msg}"
+    );
+    // Jitter of a tenth of a period is a clock's, not an error.
+    let mut rec = cart_run(1000.0, 2e-5, 2.0, None, AXIS);
+    for (k, t) in rec.t.iter_mut().enumerate() {
+        *t += 1e-4 * ((k * 7919) % 13) as f64 / 13.0 - 0.5e-4;
+    }
+    Data::new(&rec, &RigParams::default()).expect("jittered rows");
+}
+
+#[test]
+fn an_undeclared_encoder_is_found_in_the_data_and_the_effect_named() {
+    // The rig's own encoder is 52.6 um; this axis's is 20 um and the sidecar says
+    // nothing about it.
+    let rec = cart_run(1000.0, 2e-5, 8.0, gain(0.8), AXIS_NO_Q);
+    let data = Data::new(&rec, &RigParams::default()).expect("data");
+    match data.quantisation[0] {
+        Quantisation::Found(q) => assert!((q - 2e-5).abs() < 1e-8, "step {q}"),
+        other => panic!("x quantisation {other:?}"),
+    }
+    assert!((data.params.x_resolution_m - 2e-5).abs() < 1e-8);
+    assert!(!data.adjustments.is_empty());
+    gain_named(&run(&rec), 0.8);
+    // The rig's own recordings keep the rig's grid.
+    let own = cart_run(
+        2000.0,
+        RigParams::default().x_resolution_m,
+        3.0,
+        None,
+        AXIS_NO_Q,
+    );
+    let data = Data::new(&own, &RigParams::default()).expect("data");
+    assert_eq!(
+        data.quantisation[0],
+        Quantisation::Inherited(RigParams::default().x_resolution_m)
+    );
+}
+
+#[test]
+fn an_unquantised_noisy_sensor_has_its_noise_as_floor() {
+    // An analogue position sensor: no grid, white noise of 5 um.
+    let mut rec = cart_run(1000.0, 0.0, 8.0, None, AXIS_NO_Q);
+    let mut s: u64 = 12345;
+    for x in rec.x.iter_mut() {
+        // Sum of uniforms (Irwin-Hall, 12 terms): unit variance, near-Gaussian.
+        let mut g = -6.0;
+        for _ in 0..12 {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            g += (s >> 11) as f64 / (1u64 << 53) as f64;
+        }
+        *x += 5e-6 * g;
+    }
+    let data = Data::new(&rec, &RigParams::default()).expect("data");
+    assert_eq!(data.quantisation[0], Quantisation::Continuous);
+    assert_eq!(data.params.x_resolution_m, 0.0);
+    let sigma = data.measurement_sigma(Signal::X);
+    assert!((sigma - 5e-6).abs() < 1e-6, "floor {sigma}");
+    let out = run(&rec);
+    assert_eq!(
+        out.report.verdict,
+        Verdict::NoSignificantMismatch,
+        "{}",
+        out.report.summary()
+    );
+}
+
+#[test]
+fn a_gzip_recording_without_angle_column_is_diagnosed() {
+    let rec = cart_run(1000.0, 2e-5, 8.0, gain(0.8), AXIS);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let csv = dir.path().join("axis.csv.gz");
+    let mut text = String::from("t,x,u\n");
+    for k in 0..rec.len() {
+        text.push_str(&format!(
+            "{:.4},{:.7},{:.5}\n",
+            rec.t[k], rec.x[k], rec.u[k]
+        ));
+    }
+    let mut gz = flate2::write::GzEncoder::new(
+        std::fs::File::create(&csv).expect("create"),
+        flate2::Compression::default(),
+    );
+    gz.write_all(text.as_bytes()).expect("write");
+    gz.finish().expect("finish");
+    std::fs::write(dir.path().join("axis.json"), rec.sidecar_json()).expect("sidecar");
+    let read = Recording::read(&csv).expect("read .csv.gz");
+    assert_eq!(read.len(), rec.len());
+    let out = run(&read);
+    let signals: Vec<&str> = out.floors.iter().map(|(s, _)| s.name()).collect();
+    assert_eq!(signals, ["x"]);
+    gain_named(&out, 0.8);
+}
