@@ -9,7 +9,7 @@ mod common;
 use common::*;
 use rt_loop::daq::SimDaq;
 use rt_loop::effects::Effects;
-use rt_loop::rt::{RigEvent, RigHandle, RunSpec, StopReason, SupervisorConfig};
+use rt_loop::rt::{LoopConfig, RigEvent, RigHandle, RunSpec, StopReason, SupervisorConfig};
 use rt_loop::RigParams;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -39,13 +39,21 @@ static GLOBAL: Counting = Counting;
 #[test]
 fn a_run_allocates_nothing_on_the_real_time_thread() {
     let daq = SimDaq::new(RigParams::default(), Effects::default());
-    let mut rig = RigHandle::spawn(Box::new(daq), RigParams::default(), test_loop()).unwrap();
+    // A heartbeat every 200 periods (0.1 s): the first one says the loop has done
+    // its setup (logs, pages faulted in) and is in its periodic work.
+    let cfg = LoopConfig {
+        heartbeat_periods: 200,
+        ..test_loop()
+    };
+    let mut rig = RigHandle::spawn(Box::new(daq), RigParams::default(), cfg).unwrap();
     let (exp, _) = from_data("gantry_square_p6.json", 1.0);
     let mut samples = Vec::with_capacity(4096);
-    let t_spawn = Instant::now();
-    let deadline = t_spawn + Duration::from_secs(10);
-    // Let the loop settle (its setup logs and faults in pages).
-    while t_spawn.elapsed() < Duration::from_millis(100) {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        assert!(Instant::now() < deadline, "no heartbeat from the loop");
+        if let Some(RigEvent::Heartbeat { .. }) = rig.poll_event() {
+            break;
+        }
         std::thread::sleep(Duration::from_millis(5));
     }
     let id = rig

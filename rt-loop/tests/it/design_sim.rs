@@ -76,13 +76,15 @@ fn gantry_tracks_a_5_cm_square_wave_in_about_2_s() {
             "gantry step {seg}: 5 % settling {ts:.2} s, final error {:.2} mm",
             err * 1e3
         );
-        assert!((1.5..=2.5).contains(&ts), "settling time {ts} s");
+        // README: 2.02-2.06 s after each reversal.
+        assert!((1.95..=2.15).contains(&ts), "settling time {ts} s");
         // Friction leaves a few mm, never more than the band.
         assert!(err < 0.005, "steady-state error {err} m");
     }
     let th = abs_max(rec.theta.iter().copied());
     eprintln!("gantry: max |theta| {th:.4} rad");
-    assert!(th < 0.05, "pendulum swung to {th} rad");
+    // README: max abs(theta) 0.040 rad.
+    assert!(th < 0.045, "pendulum swung to {th} rad");
 }
 
 fn inverted_run(p: RigParams, amp: f64, period: f64, duration: f64) -> Recording {
@@ -107,11 +109,13 @@ fn inverted_lqr_balances_tracks_and_shows_the_friction_limit_cycle() {
     let rec = inverted_run(RigParams::default(), amp, period, 30.0);
     let phi = abs_max(rec.theta.iter().map(|t| wrap_pi(t - PI)));
     eprintln!("inverted: max |phi| {phi:.4} rad");
-    assert!(phi < 0.1, "pendulum leaned {phi} rad");
+    // README: max abs(phi) 0.080 rad.
+    assert!(phi < 0.09, "pendulum leaned {phi} rad");
     // Tracking: over each half period the cart's mean sits near the reference.
     let half = (period / 2.0 * RATE) as usize;
     let r = rec.r.as_ref().unwrap();
     let mut late_p2p = Vec::new();
+    let mut mean_abs = Vec::new();
     for seg in 1..6 {
         let (a, b) = (seg * half, (seg + 1) * half);
         let e: Vec<f64> = (a..b).map(|i| rec.x[i] - r[i]).collect();
@@ -123,12 +127,20 @@ fn inverted_lqr_balances_tracks_and_shows_the_friction_limit_cycle() {
             mean * 1e3,
             p2p * 1e3
         );
+        // The limit cycle is not centred on the reference: 8-18 mm off on average
+        // over a half period.
         assert!(mean.abs() < 0.02, "mean tracking error {mean} m");
         late_p2p.push(p2p);
+        mean_abs.push(mean.abs());
     }
-    // Sustained: the oscillation does not die out (the paper reports about
-    // +-5 cm on the rig).
-    assert!(late_p2p.iter().all(|&v| v > 0.02), "{late_p2p:?}");
+    let mean_of_means = mean_abs.iter().sum::<f64>() / mean_abs.len() as f64;
+    assert!(mean_of_means < 0.015, "mean tracking errors {mean_abs:?} m");
+    // Sustained: the oscillation does not die out, nor grow (README: 97-109 mm peak
+    // to peak; the paper reports about +-5 cm on the rig).
+    assert!(
+        late_p2p.iter().all(|&v| (0.09..=0.12).contains(&v)),
+        "late peak-to-peak {late_p2p:?} m"
+    );
     // And it is the friction's doing: with linear friction the same loop settles.
     let lin = RigParams {
         cart_friction: FrictionLaw::Linear,
@@ -185,17 +197,18 @@ fn swing_up_figures(rec: &Recording) -> (f64, f64, f64) {
 }
 
 #[test]
-fn swing_up_from_rest_hanging_down_to_balanced_within_10_s() {
+fn swing_up_from_rest_hanging_down_to_balanced_in_about_4_s() {
     let rec = swing_up(RigParams::default(), 15.0);
     let (tb, x, u) = swing_up_figures(&rec);
     eprintln!(
         "swing-up: balanced from {tb:.2} s, max |x| {:.1} mm, max |u| {u:.2} N",
         x * 1e3
     );
-    assert!(tb < 10.0, "not balanced for good until {tb} s");
-    assert!(x <= 0.13, "cart left +-13 cm: {x} m");
-    // Never at the amplifier's limit (the recorded force is already clipped to 15 N).
-    assert!(u < 14.99, "force reached the limit: {u} N");
+    // README: balanced from 3.86 s, max abs(x) 97 mm, max abs(u) 8.2 N.
+    assert!(tb < 4.3, "not balanced for good until {tb} s");
+    assert!(x <= 0.105, "cart went {x} m from the centre");
+    // Far from the amplifier's limit (the recorded force is clipped to 15 N).
+    assert!(u < 9.0, "force reached {u} N");
     // Balanced as the inverted LQR balances: within 0.1 rad, the friction limit
     // cycle of the cart going on (0.08 rad in the inverted test too).
     let tail = &rec.theta[rec.len() - 5 * RATE as usize..];
@@ -233,12 +246,27 @@ fn swing_up_tolerates_friction_and_mass_errors() {
             },
             reference: Reference::Zero,
         };
-        let rec = simulate(&exp).recording;
+        // The start: the cart x0 (m) from the centre, the rod th0 (rad) from hanging.
+        exp.x0 = x0;
+        exp.theta0 = th0;
+        let res = simulate(&exp);
+        assert!(res.stopped.is_none(), "{:?}", res.stopped);
+        assert_eq!(res.stop_hits, 0, "the cart hit an end stop");
+        let rec = res.recording;
+        // The first sample reads the start (to the encoders' counts).
+        assert!((rec.x[0] - x0).abs() < 1e-4, "x starts at {} m", rec.x[0]);
+        assert!(
+            (rec.theta[0] - th0).abs() < 2e-3,
+            "theta starts at {} rad",
+            rec.theta[0]
+        );
         let (tb, x, u) = swing_up_figures(&rec);
         eprintln!("swing-up, friction x{fs}, rod mass x{ms}, from ({x0}, {th0}): balanced {tb:.2} s, |x| {:.1} mm, |u| {u:.2} N", x * 1e3);
+        // As the nominal case (3.86 s, 97 mm, 8.2 N) but for the tilted, off-centre
+        // start, whose cart swings out to 124 mm.
         assert!(
-            tb < 10.0 && x <= 0.13 && u < 14.99,
-            "friction x{fs}, mass x{ms}: {tb} s, {x} m, {u} N"
+            tb < 4.3 && x <= 0.135 && u < 10.0,
+            "friction x{fs}, mass x{ms}, from ({x0} m, {th0} rad): balanced from {tb} s, max |x| {x} m, max |u| {u} N"
         );
     }
 }

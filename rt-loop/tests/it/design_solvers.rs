@@ -8,6 +8,7 @@ use rt_loop::design::linearise::{augment, linearise, Equilibrium};
 use rt_loop::design::lqr::{care, dlqr_zoh};
 use rt_loop::design::place::place;
 use rt_loop::RigParams;
+use std::f64::consts::PI;
 
 fn m(rows: usize, cols: usize, v: &[f64]) -> DMatrix<f64> {
     DMatrix::from_row_slice(rows, cols, v)
@@ -343,9 +344,21 @@ fn dominant_pair_of_the_paper() {
         d.poles
     );
     assert_eq!(d.poles[1], d.poles[0].conj());
-    // Exact 5 % envelope: omega_n = -ln(0.05) / (zeta ts).
+    // Exact 5 % band: the pair's envelope exp(re t) is down to 5 % at ts = 2 s, and
+    // its overshoot exp(-pi |re| / im) is the 2 % asked for.
     let d5 = dominant_pair_band(2.0, 0.02, 0.05).unwrap();
-    assert!((d5.omega_n - 3.0f64.mul_add(0.0, -(0.05f64).ln()) / (d5.zeta * 2.0)).abs() < 1e-12);
+    let p = d5.poles[0];
+    let envelope = (p.re * 2.0).exp();
+    assert!(
+        (envelope - 0.05).abs() < 1e-12,
+        "envelope {envelope} at 2 s of {p}"
+    );
+    let overshoot = (-PI * p.re.abs() / p.im.abs()).exp();
+    assert!(
+        (overshoot - 0.02).abs() < 1e-12,
+        "overshoot {overshoot} of {p}"
+    );
+    assert_eq!(d5.poles[1], p.conj());
     assert_eq!(dominant_pair(2.0, 1.5).unwrap_err().field, "overshoot");
     assert_eq!(
         dominant_pair(-1.0, 0.02).unwrap_err().field,

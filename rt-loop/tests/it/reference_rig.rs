@@ -37,8 +37,9 @@ fn gantry_square_matches_the_reference_rig() {
     let ex = rms(&rec.x, &sim.x);
     let eth = rms(&rec.theta, &sim.theta);
     eprintln!("gantry: x rms {ex:.6} m, theta rms {eth:.6} rad");
-    assert!(ex < 1e-3, "x RMS {ex} m");
-    assert!(eth < 3e-3, "theta RMS {eth} rad");
+    // README: x to 0.31 mm RMS, theta to 0.67 mrad RMS over the 12 s.
+    assert!(ex < 0.4e-3, "x RMS {ex} m");
+    assert!(eth < 0.8e-3, "theta RMS {eth} rad");
 }
 
 #[test]
@@ -52,7 +53,9 @@ fn inverted_square_matches_the_reference_rig() {
     };
     let (a, b) = (p2p(&rec.x), p2p(&sim.x));
     eprintln!("inverted: first 6 s x rms {ex:.6} m, theta rms {eth:.6}; p2p rec {a:.4} sim {b:.4}");
-    assert!(ex < 1e-3, "x RMS {ex} m");
-    assert!(eth < 3e-3, "theta RMS {eth} rad");
-    assert!((a - b).abs() / a < 0.2, "peak-to-peak {a} vs {b}");
+    // README: x to 0.18 mm, theta to 0.58 mrad over the first 6 s; the cart's
+    // friction limit cycle's peak-to-peak swing within 0.7 %.
+    assert!(ex < 0.22e-3, "x RMS {ex} m");
+    assert!(eth < 0.7e-3, "theta RMS {eth} rad");
+    assert!((a - b).abs() / a < 0.01, "peak-to-peak {a} vs {b}");
 }

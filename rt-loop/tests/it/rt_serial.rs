@@ -15,9 +15,13 @@ use std::time::{Duration, Instant};
 fn serial_config(emu: &BoardEmulator) -> SerialConfig {
     SerialConfig {
         path: emu.path().to_string_lossy().into_owned(),
-        // Generous: the test machine is shared; a late answer must not end the run.
-        reply_timeout_us: 50_000,
-        board_watchdog_ms: 500,
+        // Generous: the test machine is shared, and the emulated board is a thread
+        // of ordinary priority beside the loop's SCHED_FIFO one. An answer later than
+        // the timeout makes the host ask again, which doubles the board's work; on
+        // a loaded machine that snowballs into runs 40x slower than real time (seen
+        // with 50 ms at load 18). A late answer must not end the run.
+        reply_timeout_us: 250_000,
+        board_watchdog_ms: 1000,
         zero_known: true,
         ..Default::default()
     }
@@ -44,15 +48,18 @@ fn gantry_run_through(cfg: EmulatorConfig) -> (BoardEmulator, RigHandle, Experim
 fn closed_loop_through_the_emulator_matches_the_sim_backend() {
     let _one = alone();
     let (emu, mut rig, exp, id) = gantry_run_through(EmulatorConfig::default());
-    // Damage three of the board's answers during the run: the host must detect each,
-    // count it, never use it, and ask again.
-    std::thread::sleep(Duration::from_millis(200));
-    emu.inject(Inject::Corrupt);
-    std::thread::sleep(Duration::from_millis(100));
-    emu.inject(Inject::Truncate);
-    std::thread::sleep(Duration::from_millis(100));
-    emu.inject(Inject::Stale);
-    let out = wait_run(&mut rig, id, true, Duration::from_secs(20));
+    // Damage three of the board's answers during the run (at 0.2, 0.3 and 0.4 s of
+    // its 1.5 s): the host must detect each, count it, never use it, and ask again.
+    let mut seen = Vec::new();
+    for (t, damage) in [
+        (0.2, Inject::Corrupt),
+        (0.3, Inject::Truncate),
+        (0.4, Inject::Stale),
+    ] {
+        wait_run_time(&mut rig, t, &mut seen, Duration::from_secs(60));
+        emu.inject(damage);
+    }
+    let out = wait_run_after(&mut rig, id, true, Duration::from_secs(60), seen);
     assert_eq!(out.reason, StopReason::Completed, "{out:?}");
     let rt = recording(&exp, &out.samples);
     let sim = simulate(&exp).recording;
@@ -230,9 +237,11 @@ fn a_board_that_stops_answering_ends_the_run_safely() {
             supervisor: SupervisorConfig::default(),
         })
         .unwrap();
-    std::thread::sleep(Duration::from_millis(300));
+    // The board falls silent once the run is under way.
+    let mut seen = Vec::new();
+    wait_run_time(&mut rig, 0.0, &mut seen, Duration::from_secs(10));
     emu.stop();
-    let out = wait_run(&mut rig, id, true, Duration::from_secs(10));
+    let out = wait_run_after(&mut rig, id, true, Duration::from_secs(10), seen);
     assert!(
         matches!(out.reason, StopReason::DaqFault(_)),
         "{:?}",
@@ -248,7 +257,7 @@ fn a_board_that_stops_answering_ends_the_run_safely() {
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    assert!(fault);
+    assert!(fault, "no Fault event within 2 s of the run's end");
     assert!(rig.is_alive());
 }
 
@@ -270,7 +279,7 @@ fn a_board_that_powered_up_off_centre_is_homed_through_the_serial_path() {
     let daq = SerialDaq::open(cfg, &RigParams::default()).unwrap();
     let mut rig = RigHandle::spawn(Box::new(daq), RigParams::default(), test_loop()).unwrap();
     assert!(rig.needs_homing() && !rig.is_homed());
-    let (_, offset) = home_completed(&mut rig, Duration::from_secs(15));
+    let (_, offset) = home_completed(&mut rig, Duration::from_secs(60));
     let want = 700.0 * RigParams::default().x_resolution_m;
     assert!(
         (offset - want).abs() < 2e-4,
@@ -296,7 +305,7 @@ fn a_board_whose_plant_hides_an_effect_records_that_plant() {
         effects: effects.clone(),
         ..Default::default()
     });
-    let out = wait_run(&mut rig, id, true, Duration::from_secs(20));
+    let out = wait_run(&mut rig, id, true, Duration::from_secs(60));
     assert_eq!(out.reason, StopReason::Completed, "{out:?}");
     let rt = recording(&exp, &out.samples);
     let hidden = simulate(&Experiment {

@@ -47,7 +47,9 @@ fn sim_backend_reproduces_simulate_exactly() {
         .sum::<f64>()
         / n as f64)
         .sqrt();
-    assert!(rms < 1e-3, "x RMS against the reference rig {rms} m");
+    // Its first 1.5 s are the same run to float rounding (the recorded one departs
+    // later, as the stick-slip sets in: 0.31 mm RMS over 12 s, reference_rig.rs).
+    assert!(rms < 1e-6, "x RMS against the reference rig {rms} m");
     assert!((out.at_s - 1.5).abs() < 1e-9);
     // Every period before the last one is in the timing figures.
     assert_eq!(out.telemetry.periods, 3000);
@@ -57,6 +59,14 @@ fn sim_backend_reproduces_simulate_exactly() {
     let side: serde_json::Value = serde_json::from_str(&rt.sidecar_json()).unwrap();
     assert_eq!(side["stop"]["reason"], "completed");
     assert_eq!(side["rt_telemetry"]["period_us"], 500.0);
-    assert!(side["rt_telemetry"]["latency_us"]["p99"].as_f64().unwrap() > 0.0);
+    // The loop's own timing figures, every one of them.
+    let kept: rt_loop::rt::Telemetry =
+        serde_json::from_value(side["rt_telemetry"].clone()).unwrap();
+    assert_eq!(kept, out.telemetry);
+    let l = kept.latency_us;
+    assert!(
+        l.p50 <= l.p99 && l.p99 <= l.p999 && l.p999 <= l.max,
+        "latency percentiles out of order: {l:?}"
+    );
     rig.shutdown();
 }

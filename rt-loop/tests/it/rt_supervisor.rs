@@ -172,9 +172,11 @@ fn abort_stops_at_the_next_sample_and_the_rig_takes_a_new_run() {
         }),
         Err(rt_loop::rt::RtError::Busy)
     );
-    std::thread::sleep(Duration::from_millis(150));
+    // Abort once the run is under way.
+    let mut seen = Vec::new();
+    wait_run_time(&mut rig, 0.1, &mut seen, Duration::from_secs(5));
     rig.abort();
-    let out = wait_run(&mut rig, id, true, Duration::from_secs(5));
+    let out = wait_run_after(&mut rig, id, true, Duration::from_secs(5), seen);
     assert_eq!(out.reason, StopReason::Aborted);
     assert_stopped_at_last_sample(&out);
     assert!(out.at_s < 1.0);
@@ -207,21 +209,15 @@ fn a_new_reference_applies_mid_run() {
             supervisor: SupervisorConfig::default(),
         })
         .unwrap();
-    // Once 200 samples are out, a new reference.
+    // Once 200 samples (0.1 s) are out, a new reference.
     let mut early = Vec::new();
-    while early.len() < 200 {
-        rig.feed_watchdog();
-        rig.drain_samples(&mut early);
-        std::thread::sleep(Duration::from_millis(2));
-    }
+    wait_run_time(&mut rig, 199.0 * 0.0005, &mut early, Duration::from_secs(5));
     rig.set_reference(Reference::Step {
         amplitude: 0.04,
         at: 0.0,
     })
     .unwrap();
-    let mut out = wait_run(&mut rig, id, true, Duration::from_secs(5));
-    early.append(&mut out.samples);
-    out.samples = early;
+    let out = wait_run_after(&mut rig, id, true, Duration::from_secs(5), early);
     assert_eq!(out.samples.len(), 1001);
     assert_eq!(out.reason, StopReason::Completed);
     let first = out

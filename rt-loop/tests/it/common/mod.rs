@@ -66,13 +66,43 @@ pub struct Outcome {
 /// Wait for run `id` to finish, feeding the watchdog (unless `feed` is false) and
 /// draining the samples as a server would.
 pub fn wait_run(rig: &mut RigHandle, id: u64, feed: bool, timeout: Duration) -> Outcome {
+    wait_run_after(rig, id, feed, timeout, Vec::new())
+}
+
+/// Feed the watchdog and drain the running run's samples into `seen` until one
+/// taken at run time `t_s` (s) or later has arrived; the rig's events are left
+/// for [`wait_run_after`].
+pub fn wait_run_time(rig: &mut RigHandle, t_s: f64, seen: &mut Vec<Sample>, timeout: Duration) {
     let t0 = Instant::now();
-    let mut samples = Vec::new();
+    while seen.last().is_none_or(|s| s.t < t_s) {
+        assert!(
+            t0.elapsed() < timeout,
+            "no sample at {t_s} s within {timeout:?} (last at {:?} s)",
+            seen.last().map(|s| s.t)
+        );
+        rig.feed_watchdog();
+        rig.drain_samples(seen);
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+/// [`wait_run`] for a run whose first samples were drained into `samples` already.
+pub fn wait_run_after(
+    rig: &mut RigHandle,
+    id: u64,
+    feed: bool,
+    timeout: Duration,
+    mut samples: Vec<Sample>,
+) -> Outcome {
+    let t0 = Instant::now();
     let mut events = Vec::new();
     loop {
         assert!(
             t0.elapsed() < timeout,
-            "run {id} did not finish in {timeout:?}"
+            "run {id} did not finish in {timeout:?}: {} samples (the last at {:?} s), events {:?}",
+            samples.len(),
+            samples.last().map(|s| s.t),
+            &events[events.len().saturating_sub(5)..]
         );
         if feed {
             rig.feed_watchdog();
