@@ -95,9 +95,55 @@ async function navTo(name) {
   await page.getByRole("navigation", { name: "Main" }).getByRole("link", { name, exact: true }).click();
 }
 
+/**
+ * Reload the results of `job` until its grade is shown (or `timeoutMs`): the shown
+ * total ("87.5 / 100") and the attempt's grade as the API reports it
+ * (`{total, criteria}`).
+ */
+async function gradeShown(job, timeoutMs) {
+  const deadline = Date.now() + timeoutMs;
+  const box = page.locator("section", { has: page.locator("#grade-h") });
+  for (;;) {
+    // The grade box has looked the attempt up (graded, not yet, or an error).
+    await page.waitForFunction(() => {
+      const t = document.querySelector("#grade-h")?.parentElement?.textContent ?? "";
+      return t.length > 0 && !t.includes("Looking for the assignment");
+    });
+    const strong = box.locator("#grade .score strong");
+    if ((await strong.count()) > 0) {
+      const api = await page.evaluate(async (id) => {
+        const items = (v) => (Array.isArray(v) ? v : v.items);
+        const get = async (path) => items(await (await fetch(path)).json());
+        for (const c of await get("/api/courses"))
+          for (const a of await get(`/api/courses/${c.id}/assignments`)) {
+            const att = (await get(`/api/assignments/${a.id}/attempts`)).find((t) => t.job_id === id);
+            if (att) return att.grade?.score ?? null;
+          }
+        return null;
+      }, job);
+      assert.ok(api && typeof api.total === "number", `the API's grade of job ${job}: ${JSON.stringify(api)}`);
+      return { shown: (await strong.textContent()).trim(), api };
+    }
+    const text = await box.textContent();
+    assert.ok(!/Not graded: /.test(text), `the grading failed: ${text}`);
+    assert.ok(/Not graded yet/.test(text), `job ${job} is an attempt at the assignment: ${text}`);
+    assert.ok(Date.now() < deadline, `job ${job} not graded within ${timeoutMs / 1000} s: ${text}`);
+    await page.reload();
+    await page.getByRole("heading", { name: `Experiment #${job}: results` }).waitFor();
+  }
+}
+
 async function logout() {
   await page.getByRole("button", { name: "Log out" }).click();
   await page.getByRole("heading", { name: "Log in" }).waitFor();
+}
+
+/** Switch to a phone-sized viewport and wait until the page has laid itself out for it. */
+async function phoneSized() {
+  await page.setViewportSize({ width: 390, height: 844 });
+  await page.waitForFunction(() => window.innerWidth === 390);
+  // Two animation frames: the resize's layout and paint are done.
+  await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
 }
 
 const canvasShot = () => page.locator("canvas.rig-canvas").screenshot();
@@ -165,14 +211,13 @@ test("student: log in, design an LQR controller, preview, submit, watch it move,
   const x1 = Number(await drawnX());
   const a = await canvasShot();
   await shot("student-live");
-  let x2 = x1;
-  let b = a;
-  for (let i = 0; i < 40 && Math.abs(x2 - x1) < 2; i++) {
-    await page.waitForTimeout(250);
-    x2 = Number(await drawnX());
-    b = await canvasShot();
-    if ((await page.locator("#open-results").count()) > 0) break;
-  }
+  await page.waitForFunction(
+    (x) => Math.abs(Number(document.querySelector("canvas.rig-canvas")?.dataset.cartXPx) - x) >= 2 || document.querySelector("#open-results"),
+    x1,
+    { timeout: 30000 },
+  );
+  const x2 = Number(await drawnX());
+  const b = await canvasShot();
   assert.ok(Math.abs(x2 - x1) >= 2, `the drawn cart moves while the run streams (${x1} px -> ${x2} px)`);
   assert.ok(!a.equals(b), "the canvas pixels differ between the two screenshots");
   await shot("student-live-moving");
@@ -289,11 +334,23 @@ test("student: the rig's run differs from its model; Diagnose names the conceale
   assert.equal(await train.getAttribute("aria-invalid"), "true");
   await train.fill("0.6");
 
-  // By keyboard: Enter on the focused button; it shows that it is busy.
+  // By keyboard: Enter on the focused button; it shows that it is busy while the
+  // server works (the answer is held back until the busy state has been seen).
+  let release;
+  const held = new Promise((resolve) => (release = resolve));
+  const diagnoseUrl = `**/api/jobs/${id}/diagnose`;
+  await page.route(diagnoseUrl, async (route) => {
+    await held;
+    await route.continue();
+  });
   await diagnose.focus();
   await page.keyboard.press("Enter");
-  await page.locator("#diagnose[disabled]").waitFor({ timeout: 2000 }).catch(() => {});
+  await page.locator("#diagnose[disabled]").waitFor({ timeout: 5000 });
+  assert.equal((await page.locator("#diagnose").textContent()).trim(), "Diagnosing…");
+  assert.equal(await page.locator("#diagnosis").getAttribute("aria-busy"), "true");
+  release();
   await page.locator("#diagnosis-verdict").waitFor({ timeout: 60000 });
+  await page.unroute(diagnoseUrl);
   assert.equal(await page.locator("#diagnose").isDisabled(), false, "the button is back once the answer is drawn");
   assert.equal(await page.locator("#diagnosis-verdict").getAttribute("data-verdict"), "explained", await page.locator("#diagnosis").textContent());
   assert.match(await page.locator("#diagnosis-verdict").textContent(), /Verdict: Explained\./);
@@ -355,8 +412,7 @@ test("student: the rig's run differs from its model; Diagnose names the conceale
   await page.locator("#diagnosis").screenshot({ path: join(SHOTS, "student-diagnosis-section.png") });
 
   // On a phone the findings stack and nothing scrolls sideways.
-  await page.setViewportSize({ width: 390, height: 844 });
-  await page.waitForTimeout(500);
+  await phoneSized();
   const overflow = await page.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
   assert.ok(overflow <= 1, `no sideways scrolling on a phone (overflow ${overflow} px)`);
   await page.locator("#diagnosis").screenshot({ path: join(SHOTS, "phone-diagnosis.png") });
@@ -364,7 +420,7 @@ test("student: the rig's run differs from its model; Diagnose names the conceale
   await logout();
 });
 
-test("instructor: create a course, a slot and an assignment, export the gradebook", async (t) => {
+test("instructor: create a course, a slot and an assignment, export the gradebook", async () => {
   await login(TEACHER);
   await shot("instructor-dashboard");
 
@@ -387,7 +443,9 @@ test("instructor: create a course, a slot and an assignment, export the gradeboo
   // A slot on the rig for the course.
   await navTo("Timetable");
   await page.getByRole("heading", { name: "Rig timetable" }).waitFor();
-  if ((await page.getByRole("button", { name: "Create slot" }).count()) > 0) {
+  {
+    // The server runs simulated rigs: the form to make a slot on one is there.
+    await page.getByRole("button", { name: "Create slot" }).waitFor();
     await page.getByLabel("Bookable by").selectOption("course");
     await page.getByRole("button", { name: "Create slot" }).click();
     await page.getByText(/Slot created on/).waitFor();
@@ -410,8 +468,6 @@ test("instructor: create a course, a slot and an assignment, export the gradeboo
     const fromAfter = await page.locator("table tbody tr").first().locator("td").first().textContent();
     assert.notEqual(fromAfter, fromBefore, "the slot starts later after the move");
     await shot("instructor-timetable");
-  } else {
-    assert.fail("the server has no rig to make a slot on");
   }
 
   await navTo("Rigs");
@@ -425,13 +481,6 @@ test("instructor: create a course, a slot and an assignment, export the gradeboo
   await page.getByLabel("Title").fill("Balance and track");
   await page.getByLabel("Duration (s)").fill("5");
   await page.getByLabel("Course").selectOption({ label: "Control 2026" });
-  if (await page.getByText("This server does not offer assignments yet").isVisible()) {
-    // The grading service's API is not merged into this server yet.
-    await shot("instructor-assignments");
-    t.skip("the grading API is not on this server yet: assignment creation and gradebook export not checked");
-    await logout();
-    return;
-  }
   await page.getByRole("button", { name: "Create assignment" }).click();
   await page.getByText(/Assignment "Balance and track" created/).waitFor();
   await page.getByRole("button", { name: "Edit" }).first().waitFor();
@@ -447,11 +496,24 @@ test("instructor: create a course, a slot and an assignment, export the gradeboo
   await page.getByRole("button", { name: "Submit experiment" }).click();
   await page.waitForURL(/#\/jobs\/\d+\/live$/);
   const attemptJob = Number(/jobs\/(\d+)/.exec(page.url())[1]);
-  await page.goto(`${BASE}/#/jobs/${attemptJob}`);
-  await page.locator("#grade .score strong").waitFor({ timeout: 30000 });
-  const score = await page.locator("#grade .score strong").textContent();
-  assert.match(score, /^\d+(\.\d)? \/ 100$/, `a total out of 100: ${score}`);
-  assert.ok((await page.locator("#grade tbody tr").count()) >= 2, "every criterion with its value and score");
+  // The live view offers the results once the run has ended (however long the
+  // queue and the run took on a loaded machine).
+  await page.locator("#open-results").waitFor({ timeout: 120000 });
+  await page.locator("#open-results").click();
+  await page.getByRole("heading", { name: `Experiment #${attemptJob}: results` }).waitFor();
+  // The grader works on the run's end event; the results page shows the grade it
+  // found when it loaded, so look again until it is there.
+  const graded = await gradeShown(attemptJob, 60000);
+  const score = Number(/^([0-9.]+) \/ 100$/.exec(graded.shown)?.[1]);
+  // The same total the API reports for the attempt, rounded as shown.
+  assert.equal(score.toFixed(1), graded.api.total.toFixed(1), `shown ${graded.shown}, API ${JSON.stringify(graded.api)}`);
+  // The total is the sum of the criteria's points, each row with its evidence.
+  const rows = await page.locator("#grade tbody tr").evaluateAll((rs) => rs.map((r) => Array.from(r.children, (c) => c.textContent)));
+  assert.equal(rows.length, graded.api.criteria.length, "every criterion with its value and score");
+  const points = rows.reduce((sum, r) => sum + Number(r[5]), 0);
+  assert.ok(Math.abs(points - score) <= 0.05 * rows.length + 1e-9, `points ${points} add up to the total ${score}`);
+  // The paper's LQR on the default criteria of the form: a passing grade.
+  assert.ok(score >= 50, `the paper's LQR scores ${score} / 100`);
   await shot("student-graded");
   await logout();
 
@@ -464,19 +526,22 @@ test("instructor: create a course, a slot and an assignment, export the gradeboo
   const lines = csv.trim().split("\n");
   assert.match(lines[0], /^rank,student,total/, `gradebook CSV header: ${lines[0]}`);
   const alice = lines.find((l) => l.split(",")[1] === STUDENT.name);
-  assert.ok(alice && /^1,/.test(alice) && Number(alice.split(",")[2]) > 0, `the student who attempted ranks first with a total: ${csv}`);
+  assert.ok(alice && /^1,/.test(alice), `the student who attempted ranks first: ${csv}`);
+  assert.equal(Number(alice.split(",")[2]).toFixed(1), score.toFixed(1), `the gradebook's total is the attempt's grade: ${alice}`);
   assert.equal(lines.length, 1 + 3, "one row per student of the course (alice, bob, dora)");
   await shot("instructor-gradebook");
   await logout();
 });
 
 test("phone-sized screen: the live view and the form fit", async () => {
-  await page.setViewportSize({ width: 390, height: 844 });
+  assert.ok(jobId, "the student's job of the test above");
+  await phoneSized();
   await login(STUDENT);
   await shot("phone-dashboard");
-  await page.goto(`${BASE}/#/jobs/${jobId ?? 1}/live`);
+  await page.goto(`${BASE}/#/jobs/${jobId}/live`);
   await page.locator("canvas.rig-canvas").waitFor();
-  await page.waitForTimeout(1500);
+  // A finished job: the view draws its recording and says so.
+  await page.locator(".readout", { hasText: /^Finished/ }).waitFor({ timeout: 30000 });
   const overflow = await page.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
   assert.ok(overflow <= 1, `no sideways scrolling on a phone (overflow ${overflow} px)`);
   await shot("phone-live");
