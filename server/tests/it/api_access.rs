@@ -72,14 +72,18 @@ async fn jobs_are_visible_to_their_owner_and_the_owners_instructor_only() {
     }
     // Same answer as a job that does not exist.
     assert_eq!(bob.get("/api/jobs/99999").await.0, StatusCode::NOT_FOUND);
-    // Live: refused before the upgrade.
-    for api in [&bob, &other, &anon] {
+    // Live: refused before the upgrade, as the job itself is.
+    for (who, api, want) in [
+        ("bob", &bob, 404),
+        ("oscar", &other, 404),
+        ("anonymous", &anon, 401),
+    ] {
         let e = api.ws(&format!("/api/jobs/{id}/live")).await.unwrap_err();
         let code = match e {
             tokio_tungstenite::tungstenite::Error::Http(r) => r.status().as_u16(),
             other => panic!("{other}"),
         };
-        assert!(code == 404 || code == 401, "{code}");
+        assert_eq!(code, want, "{who}'s live view");
     }
     assert!(alice.ws(&format!("/api/jobs/{id}/live")).await.is_ok());
     assert!(carol.ws(&format!("/api/jobs/{id}/live")).await.is_ok());
@@ -199,7 +203,10 @@ async fn password_guessing_is_paused_per_account() {
             (st, r.json::<serde_json::Value>().await.unwrap_or_default())
         }
     };
+    // The pause starts when the server records the fifth failure: after this.
+    let mut fifth_sent = std::time::Instant::now();
     for _ in 0..5 {
+        fifth_sent = std::time::Instant::now();
         let (st, _) = try_login("alice", "not-her-password").await;
         assert_eq!(st, StatusCode::UNAUTHORIZED);
     }
@@ -210,10 +217,27 @@ async fn password_guessing_is_paused_per_account() {
     // Another account is not affected.
     let (st, _) = try_login("bob", "bob-password").await;
     assert_eq!(st, StatusCode::OK);
-    // After the pause the right password works, and clears the count.
-    tokio::time::sleep(std::time::Duration::from_millis(2100)).await;
-    let (st, _) = try_login("alice", "alice-password").await;
-    assert_eq!(st, StatusCode::OK);
+    // After the pause (2 s; the unit test holds its length on an injected clock)
+    // the right password works, and clears the count. Refused tries during the
+    // pause do not lengthen it.
+    loop {
+        let (st, e) = try_login("alice", "alice-password").await;
+        if st == StatusCode::OK {
+            break;
+        }
+        assert_eq!(st, StatusCode::TOO_MANY_REQUESTS, "{e}");
+        assert!(
+            fifth_sent.elapsed() < Duration::from_secs(10),
+            "still paused 10 s after the fifth failure: {e}"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    // Not before the pause's 2 s were over.
+    assert!(
+        fifth_sent.elapsed() >= Duration::from_secs(2),
+        "logged in {:?} after the fifth failure",
+        fifth_sent.elapsed()
+    );
     let (st, _) = try_login("alice", "not-her-password").await;
     assert_eq!(st, StatusCode::UNAUTHORIZED);
 }

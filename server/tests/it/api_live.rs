@@ -76,14 +76,19 @@ async fn reconnects_pick_up_and_spectators_see_only_what_is_theirs() {
         (Some("busy"), &Value::Null)
     );
 
-    tokio::time::sleep(Duration::from_millis(800)).await;
+    // Watch 0.8 s of the run go by, then leave.
+    let t1 = f1["t"].as_f64().unwrap();
+    let mut seen = t1;
+    while seen < t1 + 0.8 {
+        seen = next_frame(&mut first).await["t"].as_f64().unwrap();
+    }
     drop(first);
     // Reconnect: the stream resumes at the run's present, not at its start.
     let mut again = alice.ws(&format!("/api/jobs/{id}/live")).await.unwrap();
     let f2 = next_frame(&mut again).await;
     assert!(
-        f2["t"].as_f64().unwrap() > f1["t"].as_f64().unwrap() + 0.5,
-        "{f1} then {f2}"
+        f2["t"].as_f64().unwrap() >= seen,
+        "left at t = {seen} s, resumed at {f2}"
     );
     // `?since=0` replays from the start first.
     let mut replay = alice
@@ -99,9 +104,14 @@ async fn reconnects_pick_up_and_spectators_see_only_what_is_theirs() {
         frames.len()
     );
     assert_eq!(statuses.last().unwrap()["status"], "done");
-    // Bob saw no frame of alice's run.
-    let (bob_frames, _) = read_live(&mut spy, Duration::from_millis(500)).await;
-    assert!(bob_frames.is_empty());
+    // Bob saw no frame of alice's run, up to the rig's going idle after it.
+    loop {
+        let m = next_json(&mut spy).await;
+        assert_ne!(m["type"], "frame", "bob got a frame of alice's run: {m}");
+        if m["type"] == "rig" && m["status"] == "idle" {
+            break;
+        }
+    }
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -126,46 +136,75 @@ async fn queued_viewers_see_their_position_then_the_run() {
         .iter()
         .filter_map(|s| s["status"].as_str())
         .collect();
-    assert_eq!(seq.first(), Some(&"running"), "{seq:?}");
-    assert_eq!(seq.last(), Some(&"done"));
-    assert!(frames.len() >= 95);
+    // Still queued, maybe more than once (the position or the estimate moved),
+    // then the run, then its end.
+    let waiting = seq.iter().take_while(|s| **s == "queued").count();
+    assert_eq!(seq[waiting..], ["running", "done"], "{seq:?}");
+    for q in &statuses[..waiting] {
+        assert_eq!(q["position"], 0, "{q}");
+        assert!(q["estimated_start"].is_string(), "{q}");
+    }
+    // 1 s at 100 frames per second.
+    assert!(frames.len() >= 95, "{} frames", frames.len());
     assert_eq!(
         api.wait_job(aid, Duration::from_secs(5)).await["status"],
         "done"
     );
 }
 
+/// Every operation the OpenAPI document lists is routed: a request to it (anonymous,
+/// an empty JSON body, `sim-1` for a name and `1` for any other path parameter)
+/// gets an answer of its own, not the unknown route's 404 nor a 405.
 #[tokio::test(flavor = "multi_thread")]
-async fn the_openapi_document_lists_the_endpoints() {
+async fn every_operation_of_the_openapi_document_is_routed() {
     let dir = tempfile::tempdir().unwrap();
     let s = Server::start(dir.path(), &[]);
-    let (st, doc) = Api::anonymous(&s).get("/api/openapi.json").await;
+    let anon = Api::anonymous(&s);
+    let (st, doc) = anon.get("/api/openapi.json").await;
     assert_eq!(st, StatusCode::OK);
-    let paths = doc["paths"].as_object().unwrap();
-    for p in [
-        "/api/jobs",
-        "/api/jobs/{id}",
-        "/api/login",
-        "/api/rigs/{name}/slots",
-        "/api/courses/{id}/roster",
-        "/api/jobs/{id}/diagnose",
-        "/api/courses/{id}/assignments",
-        "/api/assignments/{id}",
-        "/api/assignments/{id}/attempts",
-        "/api/assignments/{id}/regrade",
-        "/api/assignments/{id}/gradebook",
-        "/api/assignments/{id}/gradebook.csv",
-        "/api/students/{name}/grades",
-        "/api/students/{name}/grades.csv",
-    ] {
-        assert!(paths.contains_key(p), "{p} missing");
+    let paths = doc["paths"].as_object().expect("paths");
+    let mut operations = 0;
+    for (path, item) in paths {
+        let concrete = path
+            .split('/')
+            .map(|seg| match seg {
+                "{name}" => "sim-1",
+                p if p.starts_with('{') => "1",
+                p => p,
+            })
+            .collect::<Vec<_>>()
+            .join("/");
+        for (method, _) in item.as_object().expect("path item") {
+            let Ok(m) = reqwest::Method::from_bytes(method.to_uppercase().as_bytes()) else {
+                continue; // "parameters", "summary", ...
+            };
+            let body = matches!(
+                m,
+                reqwest::Method::POST | reqwest::Method::PUT | reqwest::Method::PATCH
+            )
+            .then(|| json!({}));
+            // The same request to a path no route has: the router's own answer.
+            let unrouted = anon
+                .send(m.clone(), "/api/no-such-route/1", body.clone())
+                .await;
+            let (st, answer) = anon.send(m.clone(), &concrete, body).await;
+            assert_ne!(
+                st,
+                StatusCode::METHOD_NOT_ALLOWED,
+                "{method} {path} is documented, but the path has no such method"
+            );
+            assert_ne!(
+                (st, &answer),
+                (unrouted.0, &unrouted.1),
+                "{method} {path} is documented but not routed"
+            );
+            operations += 1;
+        }
     }
-    // Each method of a path with several is listed.
-    let a = &paths["/api/assignments/{id}"];
-    for m in ["get", "put", "patch"] {
-        assert!(a.get(m).is_some(), "/api/assignments/{{id}} {m} missing");
-    }
-    assert!(paths["/api/jobs/{id}/diagnose"].get("post").is_some());
+    // The document is the whole API, not a part of it: the routes docs/api.md
+    // describes, jobs, rigs, slots, courses, assignments, gradebooks, diagnosis.
+    assert!(operations >= 38, "{operations} operations documented");
+
     // Unknown API paths answer JSON 404, the rest the web UI.
     let (st, e) = Api::anonymous(&s).get("/api/nope").await;
     assert_eq!(

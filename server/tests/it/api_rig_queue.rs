@@ -4,10 +4,12 @@
 //! booked slots reserve the rig for their holder.
 
 use crate::common::*;
+use futures_util::StreamExt;
 use reqwest::{Method, StatusCode};
 use serde_json::{json, Value};
 use std::collections::HashSet;
 use std::time::Duration;
+use tokio_tungstenite::tungstenite::Message;
 
 fn gantry(duration_s: f64) -> Value {
     job(
@@ -247,7 +249,13 @@ async fn a_booked_slot_reserves_the_rig_for_its_holder() {
         .await;
     assert_eq!(ja["status"], "done");
     let bid = jb["id"].as_i64().unwrap();
-    tokio::time::sleep(Duration::from_millis(1500)).await;
+    // Alice's second job runs too: bob's, never served and queued first, would go
+    // before it in the open queue, so the rig has passed it over for the slot.
+    let (_, ja2) = alice.post("/api/jobs", gantry(0.3)).await;
+    let ja2 = alice
+        .wait_job(ja2["id"].as_i64().unwrap(), Duration::from_secs(30))
+        .await;
+    assert_eq!(ja2["status"], "done");
     let (_, jb) = bob.get(&format!("/api/jobs/{bid}")).await;
     assert_eq!(jb["status"], "queued", "{jb}");
     // Alice cancels her booking: the open queue resumes and bob's job runs.
@@ -267,8 +275,21 @@ async fn cancelling_a_running_rig_job_stops_the_loop_and_keeps_what_ran() {
     let (_, j) = api.post("/api/jobs", gantry(20.0)).await;
     let id = j["id"].as_i64().unwrap();
     let mut ws = api.ws(&format!("/api/jobs/{id}/live")).await.unwrap();
-    let (frames, _) = read_live(&mut ws, Duration::from_millis(1500)).await;
-    assert!(!frames.is_empty());
+    // Cancel once a second of the run has streamed.
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(30);
+    loop {
+        let msg = tokio::time::timeout_at(deadline, ws.next())
+            .await
+            .expect("a second of the run within 30 s")
+            .expect("the stream ended")
+            .unwrap();
+        if let Message::Text(t) = msg {
+            let v: Value = serde_json::from_str(&t).unwrap();
+            if v["type"] == "frame" && v["t"].as_f64().unwrap() >= 1.0 {
+                break;
+            }
+        }
+    }
     let (st, c) = api.post(&format!("/api/jobs/{id}/cancel"), json!({})).await;
     assert_eq!(
         (st, c["status"].as_str()),
@@ -276,9 +297,10 @@ async fn cancelling_a_running_rig_job_stops_the_loop_and_keeps_what_ran() {
         "{c}"
     );
     assert_eq!(c["telemetry"]["driver"], "rt-loop", "{c}");
-    // The samples taken before the abort are kept: about 1.5 s of the 20 s.
+    // The samples taken before the abort are kept: at least the second seen, and
+    // the run did not go on to its end (20 s: 40 001 samples).
     let n = c["metrics"]["samples"].as_u64().unwrap();
-    assert!(n > 1000 && n < 20_000, "{n} samples");
+    assert!((2000..40_001).contains(&n), "{n} samples");
     let (st, _) = api.text(&format!("/api/jobs/{id}/recording.csv")).await;
     assert_eq!(st, StatusCode::OK);
     let (_, rigs) = api.get("/api/rigs").await;

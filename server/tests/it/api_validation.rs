@@ -2,6 +2,7 @@
 //! nothing stored.
 
 use crate::common::*;
+use reqwest::StatusCode;
 use serde_json::{json, Value};
 
 fn base() -> Value {
@@ -188,10 +189,19 @@ async fn every_bad_submission_names_its_field_and_stores_nothing() {
     ];
     for (body, field) in &cases {
         let (st, e) = api.post("/api/jobs", body.clone()).await;
-        assert!(st.is_client_error(), "{field}: status {st} for {body}");
+        // docs/api.md: unknown keys are the body's shape (400), the rest bad values.
+        let want = if ["colour", "reference.phase"].contains(field) {
+            (StatusCode::BAD_REQUEST, "bad_request")
+        } else {
+            (StatusCode::UNPROCESSABLE_ENTITY, "validation_failed")
+        };
+        assert_eq!(
+            (st, e["error"].as_str().unwrap_or("")),
+            want,
+            "{field}: {body} -> {e}"
+        );
         assert_eq!(e["field"], *field, "{body} -> {e}");
         assert!(e["reason"].as_str().is_some_and(|r| !r.is_empty()), "{e}");
-        assert!(e["error"].is_string(), "{e}");
     }
     // Not JSON at all.
     let r = api

@@ -75,7 +75,13 @@ async fn submit_watch_and_read_back_a_virtual_job() {
     assert_eq!(m["samples"], 6001);
     // The paper's LQR balances: the rod stays within 0.1 rad of upright.
     assert!(m["max_abs_angle_rad"].as_f64().unwrap() < 0.1, "{m}");
-    assert!(job["telemetry"]["realtime_factor"].as_f64().unwrap() > 0.0);
+    // The simulator's speed as the run's telemetry reports it: the run's 3 s over
+    // the wall time it took.
+    let tel = &job["telemetry"];
+    let wall = tel["wall_s"].as_f64().unwrap();
+    let factor = tel["realtime_factor"].as_f64().unwrap();
+    assert!(wall > 0.0, "{tel}");
+    assert!((factor * wall - 3.0).abs() < 1e-6, "{tel}");
 
     // The recording, in the interchange format, equals a direct simulation of the job.
     let (st, csv) = alice.text(&format!("/api/jobs/{id}/recording.csv")).await;

@@ -43,7 +43,8 @@ fn simulate_like_reproduces_the_gantry_recording() {
         .sum::<f64>()
         / rec.len() as f64)
         .sqrt();
-    assert!(rms < 1e-3, "x RMS {rms}");
+    // README: x to 0.31 mm RMS over the 12 s (rt-loop's reference_rig test).
+    assert!(rms < 0.4e-3, "x RMS {rms} m");
     assert_eq!(sim.meta.configuration, rec.meta.configuration);
 }
 

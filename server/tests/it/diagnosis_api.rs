@@ -24,7 +24,11 @@ async fn a_stored_virtual_job_is_diagnosed_through_the_api() {
         d["summary"]
     );
     assert_eq!(rep["fit"]["held_out"], true);
-    assert!(rep["fit"]["before"]["x"].as_f64().unwrap() < 1e-3, "{rep}");
+    // The virtual run is the declared model's: the held-out residual is the
+    // encoders' quantisation (0.11 mm, 1.3 mrad).
+    let before = &rep["fit"]["before"];
+    assert!(before["x"].as_f64().unwrap() < 0.2e-3, "{rep}");
+    assert!(before["theta"].as_f64().unwrap() < 2e-3, "{rep}");
     assert!(rep["diagnosis"].as_array().unwrap().is_empty());
     let plot = &d["plot"];
     let n = plot["t"].as_array().unwrap().len();

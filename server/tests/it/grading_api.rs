@@ -308,7 +308,12 @@ async fn instructor_assigns_students_submit_gradebook_ranks() {
         (hist[0]["version"].as_i64(), hist[1]["version"].as_i64()),
         (Some(1), Some(2))
     );
-    assert!(hist[1]["total"].as_f64().unwrap() <= hist[0]["total"].as_f64().unwrap());
+    // The paper's gains settle in 2.02-2.06 s: a full score needs 2 s now.
+    let (v1, v2) = (
+        hist[0]["total"].as_f64().unwrap(),
+        hist[1]["total"].as_f64().unwrap(),
+    );
+    assert!(v2 < v1, "stricter criteria, total {v1} -> {v2}");
     assert_eq!(mine[0]["grade"]["version"], 2);
 
     // The deadline moves into the past: a late attempt is refused with the reason.

@@ -194,7 +194,8 @@ fn a_tap_on_the_rod_is_recovered_from_or_stops_the_run() {
     let g = grade_submission(&a, &p, &k).unwrap();
     let rec = g.metrics.recovery_time_s.unwrap();
     eprintln!("recovery {rec} s, score {}", g.score.total);
-    assert!((0.1..2.0).contains(&rec), "{rec}");
+    // Back inside the 0.08 rad band 0.56 s after the tap.
+    assert!((0.45..0.7).contains(&rec), "recovery {rec} s");
     assert!(!g.metrics.supervisor_stopped);
     // A tap three times as hard throws the rod and the cart out: the supervisor
     // stops the run, and the metrics describe the run up to the stop, not the
@@ -205,7 +206,8 @@ fn a_tap_on_the_rod_is_recovered_from_or_stops_the_run() {
     let g = grade_submission(&a, &p, &k).unwrap();
     assert!(g.metrics.supervisor_stopped);
     let ts = g.metrics.stop_time_s.unwrap();
-    assert!(ts > 5.0 && ts < 12.0, "{ts}");
+    // The tap is at 5 s: stopped 0.18 s later.
+    assert!((5.05..5.5).contains(&ts), "stopped at {ts} s");
     assert!(g.metrics.pendulum_max_dev_rad.unwrap() < 1.0);
     assert_eq!(g.metrics.recovery_time_s, None);
     // Only the deviation criterion (weight 1 of 6) can earn anything.

@@ -48,7 +48,16 @@ fn grade_a_recording_with_and_without_an_assignment() {
             .unwrap(),
     );
     let total = v["score"]["total"].as_f64().unwrap();
-    assert!((0.0..=100.0).contains(&total));
+    // The reference rig's run: no settling time (its last step does not settle
+    // within 5 % in the 3 s left), full marks on the rest: 62.5 of 100.
+    assert!((total - 62.5).abs() < 0.05, "{}", v["score"]);
+    let points: f64 = v["score"]["criteria"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["points"].as_f64().unwrap())
+        .sum();
+    assert!((points - total).abs() < 1e-9, "{}", v["score"]);
     assert_eq!(v["score"]["criteria"].as_array().unwrap().len(), 5);
 
     // The wrong configuration is refused, saying why.

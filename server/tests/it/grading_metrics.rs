@@ -158,10 +158,19 @@ fn constant_offset_is_the_steady_state_error() {
     };
     let m = compute(&rec, &ctx(wide)).unwrap();
     assert_eq!(m.settling_time_s, Some(0.0), "{:?}", m.steps);
-    // No step at all: the error over the final 20 % of the run.
+    // A constant reference: its one step is the start, from where the cart is to
+    // the reference, over the whole run; the error over the final 20 % of the run.
     let flat = record("gantry", 2.0, |_| 0.01, |_| 0.0, |_| 0.0, |_| 0.012);
     let m = compute(&flat, &ctx(MetricSettings::default())).unwrap();
-    assert!(m.steps.is_empty() || m.steps.len() == 1);
+    assert_eq!(m.steps.len(), 1, "{:?}", m.steps);
+    let s = &m.steps[0];
+    assert_eq!(
+        (s.t, s.from_m, s.to_m, s.window_end_s),
+        (0.0, 0.01, 0.012, 2.0),
+        "{s:?}"
+    );
+    // 2 mm off a 2 mm step: never within its band.
+    assert_eq!(s.settling_time_s, None, "{s:?}");
     assert!((m.steady_state_error_m.unwrap() - 0.002).abs() < 1e-12);
 }
 

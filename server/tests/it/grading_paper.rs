@@ -94,9 +94,13 @@ fn inverted_balances_within_the_paper_band() {
     // The paper reports 0.04 rad; the simulated rig's friction stick-slip (a cart
     // oscillation of +-7 cm here) swings the rod up to about 0.08 rad. The metric
     // reports what the recording holds.
+    // README: max abs(phi) 0.080 rad (design_sim.rs runs the same loop).
     let dev = m.pendulum_max_dev_rad.unwrap();
-    assert!((0.02..0.1).contains(&dev), "{dev}");
-    assert!(m.lqr_cost.unwrap().is_finite() && m.lqr_cost.unwrap() > 0.0);
+    assert!((0.07..0.09).contains(&dev), "{dev}");
+    // The cost of eq. 24 over the 20 s with the paper's Q and R: 90.0 (most of it
+    // the cart's limit cycle in x and the integral).
+    let j = m.lqr_cost.unwrap();
+    assert!((j - 90.0).abs() < 9.0, "J {j}");
     // The cart oscillates from friction (about +-5 cm in the paper): it never settles
     // to 2 % of a 6 cm step, and the metrics say so rather than invent a number.
     assert_eq!(m.settling_time_s, None);
