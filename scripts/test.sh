@@ -1,9 +1,17 @@
 #!/usr/bin/env bash
 # Run every test of the lab: the Rust unit and integration tests (release, since
-# several run thousands of simulated seconds), then the browser end-to-end tests in
-# headless Chromium (scripts/e2e.sh installs Chromium and Node.js when missing).
+# several run thousands of simulated seconds); the web checks (the TypeScript
+# types generated from the committed OpenAPI document are current, tsc, eslint,
+# the vitest unit tests; scripts/web-build.sh installs Node.js and the packages
+# when missing); the OpenAPI document's outside clients (tests/clients/run.sh:
+# openapi-spec-validator on the served document, the generated Python client
+# through one job); then the browser end-to-end tests in headless Chromium
+# (scripts/e2e.sh installs Chromium when missing).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TERM_PROGRESS_WHEN=never
 cargo test --workspace --release 2>&1
+scripts/web-build.sh
+(cd web && npm run --silent verify)
+tests/clients/run.sh
 ./scripts/e2e.sh

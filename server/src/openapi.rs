@@ -1,7 +1,8 @@
 //! The OpenAPI document, generated from the handlers' annotations (utoipa).
 
 use axum::Json;
-use utoipa::OpenApi;
+use utoipa::openapi::path::Operation;
+use utoipa::{Modify, OpenApi};
 
 #[derive(OpenApi)]
 #[openapi(
@@ -9,6 +10,7 @@ use utoipa::OpenApi;
         title = "cart-pendulum remote lab",
         description = "Accounts, courses, rigs, rig time, jobs, recordings and live streams, assignments and grades, the mismatch diagnosis. Prose: docs/api.md, docs/grading.md."
     ),
+    modifiers(&UniqueOperationIds),
     paths(
         crate::auth::login,
         crate::auth::logout,
@@ -51,6 +53,56 @@ use utoipa::OpenApi;
     )
 )]
 pub struct ApiDoc;
+
+/// Handlers in different modules share names (`list`, `create`, `submit`, `get`), and
+/// the OpenAPI specification requires each operationId to be unique (validators
+/// refuse the document, client generators merge the operations): a repeated one
+/// becomes `{module}_{name}`, the module taken from the operation's tag
+/// (`crate::grading::api` gives `grading_submit`).
+struct UniqueOperationIds;
+
+impl Modify for UniqueOperationIds {
+    fn modify(&self, doc: &mut utoipa::openapi::OpenApi) {
+        let mut ops: Vec<&mut Operation> = doc
+            .paths
+            .paths
+            .values_mut()
+            .flat_map(|p| {
+                [
+                    &mut p.get,
+                    &mut p.put,
+                    &mut p.post,
+                    &mut p.delete,
+                    &mut p.options,
+                    &mut p.head,
+                    &mut p.patch,
+                    &mut p.trace,
+                ]
+            })
+            .filter_map(Option::as_mut)
+            .collect();
+        let mut seen = std::collections::BTreeMap::<String, usize>::new();
+        for op in ops.iter() {
+            if let Some(id) = &op.operation_id {
+                *seen.entry(id.clone()).or_default() += 1;
+            }
+        }
+        for op in ops.iter_mut() {
+            let (Some(id), Some(tag)) =
+                (&op.operation_id, op.tags.as_ref().and_then(|t| t.first()))
+            else {
+                continue;
+            };
+            if seen.get(id).copied().unwrap_or(0) > 1 {
+                let module = tag
+                    .trim_start_matches("crate::")
+                    .trim_end_matches("::api")
+                    .replace("::", "_");
+                op.operation_id = Some(format!("{module}_{id}"));
+            }
+        }
+    }
+}
 
 /// `GET /api/openapi.json`
 pub async fn document() -> Json<utoipa::openapi::OpenApi> {

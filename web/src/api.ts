@@ -1,32 +1,50 @@
 // The lab's HTTP API (see docs/api.md). Every call goes to the same origin
 // that served the page: the browser sends the session cookie, nothing
-// leaves for a third-party host.
+// leaves for a third-party host. The shapes come from the server's OpenAPI
+// document (./api/openapi.json, types generated into ./api/schema.d.ts by
+// `npm run api:types`).
+
+import type { components } from "./api/schema";
+
+type Schemas = components["schemas"];
+
+/** The one error body the server answers with (docs/api.md, "Errors"). */
+export interface ErrorBody {
+  /** Stable machine code: `validation_failed`, `not_found`, `refused_by_precheck`... */
+  error: string;
+  /** The request field to blame (dotted path), when one is. */
+  field?: string;
+  reason: string;
+  /** With `refused_by_precheck`: the run simulated on the rig's model. */
+  simulation?: Simulation;
+}
 
 export class ApiError extends Error {
   constructor(
     public status: number,
     message: string,
-    public field?: string,
-    public body?: unknown,
+    /** The server's error body; absent when the answer was not one (no connection, a proxy's page). */
+    public body?: ErrorBody,
   ) {
     super(message);
   }
+
+  get field(): string | undefined {
+    return this.body?.field;
+  }
 }
 
-type Json = Record<string, unknown>;
+function isErrorBody(v: unknown): v is ErrorBody {
+  if (!v || typeof v !== "object") return false;
+  const b = v as Record<string, unknown>;
+  return typeof b.error === "string" && typeof b.reason === "string" && (b.field === undefined || typeof b.field === "string");
+}
 
-function errorMessage(status: number, body: unknown): { message: string; field?: string } {
-  if (body && typeof body === "object") {
-    const b = body as Json;
-    const inner = (typeof b.error === "object" && b.error ? (b.error as Json) : b) as Json;
-    const field = typeof inner.field === "string" ? inner.field : undefined;
-    const reason =
-      (typeof inner.message === "string" && inner.message) ||
-      (typeof inner.reason === "string" && inner.reason) ||
-      (typeof b.error === "string" && b.error) ||
-      (typeof inner.detail === "string" && inner.detail) ||
-      "";
-    if (reason) return { message: field && !reason.includes(field) ? `${field}: ${reason}` : reason, field };
+/** "field: reason" from the server's error body, or words for the bare status. */
+export function errorMessage(status: number, body: unknown): { message: string; body?: ErrorBody } {
+  if (isErrorBody(body)) {
+    const { field, reason } = body;
+    return { message: field && !reason.includes(field) ? `${field}: ${reason}` : reason, body };
   }
   if (status === 401) return { message: "You are not logged in (or your session expired)." };
   if (status === 403) return { message: "You are not allowed to do that." };
@@ -39,6 +57,15 @@ export interface CallOptions {
   /** Send this text as the body instead of JSON (e.g. a CSV roster). */
   text?: string;
   contentType?: string;
+}
+
+function parseBody(text: string): unknown {
+  if (!text) return undefined;
+  try {
+    return JSON.parse(text);
+  } catch {
+    return text;
+  }
 }
 
 export async function api<T = unknown>(method: string, path: string, body?: unknown, opts: CallOptions = {}): Promise<T> {
@@ -57,18 +84,10 @@ export async function api<T = unknown>(method: string, path: string, body?: unkn
   } catch {
     throw new ApiError(0, "The lab server cannot be reached. Check your connection and try again.");
   }
-  const text = await res.text();
-  let parsed: unknown = undefined;
-  if (text) {
-    try {
-      parsed = JSON.parse(text);
-    } catch {
-      parsed = text;
-    }
-  }
+  const parsed = parseBody(await res.text());
   if (!res.ok) {
-    const { message, field } = errorMessage(res.status, parsed);
-    throw new ApiError(res.status, message, field, parsed);
+    const { message, body: err } = errorMessage(res.status, parsed);
+    throw new ApiError(res.status, message, err);
   }
   return parsed as T;
 }
@@ -76,37 +95,27 @@ export async function api<T = unknown>(method: string, path: string, body?: unkn
 export async function apiText(path: string): Promise<string> {
   const res = await fetch(path, { credentials: "same-origin" });
   if (!res.ok) {
-    const text = await res.text();
-    let parsed: unknown = text;
-    try {
-      parsed = JSON.parse(text);
-    } catch {
-      /* plain text error */
-    }
-    const { message } = errorMessage(res.status, parsed);
-    throw new ApiError(res.status, message);
+    const { message, body } = errorMessage(res.status, parseBody(await res.text()));
+    throw new ApiError(res.status, message, body);
   }
   return res.text();
 }
 
-/**
- * Whether the server has this feature at all: the route is unknown ("no such
- * API endpoint"), or the method is not served on it.
- */
-export function isMissing(e: unknown): boolean {
-  if (!(e instanceof ApiError)) return false;
-  if (e.status === 405 || e.status === 501) return true;
-  return e.status === 404 && /API endpoint/i.test(e.message);
-}
-
 // ---- shapes -----------------------------------------------------------------
 
-export type Role = "student" | "instructor" | "admin";
-export interface Me {
-  id: number;
-  name: string;
-  role: Role;
-}
+// From the document.
+export type Role = Schemas["Role"];
+export type User = Schemas["User"];
+export type UserRef = Schemas["UserRef"];
+export type Course = Schemas["Course"];
+export type Slot = Schemas["Slot"];
+/** `GET /api/rigs`; the document leaves `current_slot` untyped: it is a `Slot`. */
+export type Rig = Omit<Schemas["RigView"], "current_slot"> & { current_slot: Slot | null };
+export type RosterResult = Schemas["RosterResult"];
+export type NewSlot = Schemas["NewSlot"];
+
+// Answers the document does not type yet (their handlers build JSON by hand),
+// written as docs/api.md and docs/grading.md state them.
 
 export type Configuration = "gantry" | "inverted" | "swing_up" | "cart_only";
 
@@ -122,114 +131,63 @@ export type Reference =
   | { kind: "sine"; amplitude: number; period: number }
   | { kind: "samples"; dt: number; values: number[] };
 
+/** The body of `POST /api/jobs`. */
 export interface JobSpec {
   target: string;
   configuration: Configuration;
   controller: Controller;
   reference: Reference;
   duration_s: number;
-  assignment_id?: number;
 }
 
-export interface Job {
-  id: number;
-  status: string;
-  target?: string;
-  rig?: string;
-  configuration?: string;
-  position?: number | null;
-  queue_position?: number | null;
-  estimated_start?: string | null;
-  created_at?: string;
-  submitted_at?: string;
-  started_at?: string | null;
-  finished_at?: string | null;
-  owner?: { id: number; name: string } | string;
-  closed_loop_poles?: Eigen[] | null;
-  stopped?: { t: number; reason: string } | null;
-  links?: Record<string, string>;
-  spec?: JobSpec;
-  request?: JobSpec;
-  controller?: Controller;
-  reference?: Reference;
-  duration_s?: number;
-  K?: number[];
-  gains?: number[];
-  metrics?: Record<string, number | boolean | string | null>;
-  telemetry?: Record<string, number | null>;
-  timing?: Record<string, number | null>;
-  error?: string | null;
-  assignment_id?: number | null;
-  grade?: Grade | null;
-}
+export type JobStatus = "queued" | "running" | "done" | "failed" | "cancelled" | "interrupted";
 
 export interface Eigen {
   re: number;
   im: number;
 }
 
-export interface Series {
-  t: number[];
-  x: number[];
-  theta: number[];
-  u: number[];
-  r?: number[];
+export interface Stop {
+  t: number;
+  reason: string;
 }
 
-export interface Grade {
-  score?: number | Grade;
-  total?: number;
-  max?: number;
-  criteria?: { metric: string; value?: number | null; score?: number; weight?: number; points?: number; note?: string; [k: string]: unknown }[];
-  metrics?: Record<string, number | boolean | string | null>;
-  evidence?: unknown;
-  [k: string]: unknown;
+export type Metrics = Record<string, number | boolean | string | null>;
+
+/** `GET /api/jobs/{id}`. */
+export interface Job {
+  id: number;
+  owner: UserRef;
+  target: string;
+  configuration: Configuration;
+  controller: Controller;
+  gains: number[];
+  closed_loop_poles: Eigen[] | null;
+  reference: Reference;
+  duration_s: number;
+  status: JobStatus;
+  /** Place in the queue (0 = next) while queued. */
+  position: number | null;
+  estimated_start: string | null;
+  created_at: string;
+  started_at: string | null;
+  finished_at: string | null;
+  stopped: Stop | null;
+  metrics: Metrics | null;
+  telemetry: Record<string, unknown> | null;
+  error: string | null;
+  links: { self: string; live: string; csv: string; json: string };
 }
 
-export function jobPosition(j: Job): number | null {
-  const p = j.queue_position ?? j.position;
-  return typeof p === "number" ? p : null;
-}
-
-export function jobGains(j: Job): number[] | undefined {
-  return j.K ?? j.gains;
-}
-
-export function jobSpec(j: Job): Partial<JobSpec> {
-  const s = j.spec ?? j.request;
-  if (s) return s;
-  return {
-    target: j.target,
-    configuration: j.configuration as Configuration | undefined,
-    controller: j.controller,
-    reference: j.reference,
-    duration_s: j.duration_s,
-  };
-}
-
-/** Pull a list out of `[...]` or `{items: [...]}` / `{jobs: [...]}` answers. */
-export function list<T>(v: unknown, key?: string): T[] {
-  if (Array.isArray(v)) return v as T[];
-  if (v && typeof v === "object") {
-    const o = v as Json;
-    for (const k of [key, "items", "data", "results"].filter(Boolean) as string[]) {
-      if (Array.isArray(o[k])) return o[k] as T[];
-    }
-    const arr = Object.values(o).find(Array.isArray);
-    if (arr) return arr as T[];
-  }
-  return [];
-}
-
+/** The precheck's simulated run (in a `refused_by_precheck` error). */
 export interface Simulation {
-  stopped?: { t: number; reason: string } | null;
-  metrics?: Record<string, number | boolean | string | null>;
-  frames?: Record<string, number[]>;
+  stopped: Stop | null;
+  metrics: Metrics;
+  frames: Record<string, number[]>;
 }
 
-export function ownerName(j: Job): string {
-  if (!j.owner) return "—";
-  return typeof j.owner === "string" ? j.owner : j.owner.name;
+export function finished(j: Job): boolean {
+  return j.status !== "queued" && j.status !== "running";
 }
 
 /** A fresh idempotency key (randomUUID is missing on plain-http LAN origins). */
@@ -244,7 +202,7 @@ export async function waitFinished(id: number, timeoutMs = 60000): Promise<Job> 
   let delay = 100;
   for (;;) {
     const j = await api<Job>("GET", `/api/jobs/${id}`);
-    if (!["queued", "running"].includes(j.status)) return j;
+    if (finished(j)) return j;
     if (Date.now() - t0 > timeoutMs) throw new Error(`job ${id} is still ${j.status}`);
     await new Promise((r) => setTimeout(r, delay));
     delay = Math.min(1000, delay * 1.5);

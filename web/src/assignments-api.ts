@@ -1,7 +1,7 @@
 // The grading service's API (docs/grading.md): assignments per course,
 // versioned; attempts; grades; the gradebook.
 
-import { api, isMissing, list } from "./api";
+import { api, type Course, type Metrics, type UserRef } from "./api";
 
 export interface Criterion {
   metric: string;
@@ -29,70 +29,102 @@ export interface AssignmentSpec {
   criteria: Criterion[];
 }
 
+export type Policy = "best" | "last";
+
+/** `GET /api/assignments/{id}`. */
 export interface Assignment {
   id: number;
   course_id: number;
   version: number;
-  gradebook: "best" | "last";
-  created_at?: string;
+  gradebook: Policy;
+  created_at: string;
   spec: AssignmentSpec;
-  versions?: { version: number; created_at: string; created_by?: unknown }[];
+  versions: { version: number; created_at: string; created_by: string }[];
+  links: { attempts: string; gradebook: string; gradebook_csv: string };
 }
 
+/** One criterion's outcome: `points` is its share of the total (percent). */
+export interface CriterionScore {
+  metric: string;
+  value: number | null;
+  /** In [0, 1]. */
+  score: number;
+  weight: number;
+  points: number;
+  /** The rule in words, and why a value is missing. */
+  note: string;
+}
+
+/** One grading of an attempt (a new one each time the criteria change). */
 export interface GradeRecord {
-  id?: number;
-  version?: number;
-  total?: number | null;
-  metrics?: Record<string, number | boolean | string | null> | null;
-  score?: { total?: number; criteria?: { metric: string; value?: number | null; score?: number; weight?: number; points?: number; note?: string }[] } | null;
-  error?: string | null;
-  note?: string | null;
-  graded_at?: string;
+  id: number;
+  /** The assignment version whose criteria graded it. */
+  version: number;
+  total: number | null;
+  metrics: Metrics | null;
+  score: { criteria: CriterionScore[]; total: number } | null;
+  error: string | null;
+  note: string | null;
+  graded_at: string;
 }
 
+/** `GET /api/assignments/{id}/attempts` (and `POST`, with `job`). */
 export interface Attempt {
   id: number;
+  assignment_id: number;
   number: number;
-  student: { id: number; name: string };
+  student: UserRef;
   job_id: number | null;
-  job_status?: string;
-  submitted_at?: string;
-  grade?: GradeRecord | null;
-  history?: GradeRecord[];
+  job_status: string | null;
+  submitted_at: string;
+  grade: GradeRecord | null;
+  history: GradeRecord[];
 }
 
+/** One row of `GET /api/students/{name}/grades` (`{student, rows}`). */
 export interface StudentGrade {
   course_id: number;
   assignment_id: number;
   title: string;
+  gradebook: Policy;
   attempts: number;
   total: number | null;
   attempt: number | null;
   job_id: number | null;
+  version: number | null;
+  graded_at: string | null;
+}
+
+/** One row of `GET /api/assignments/{id}/gradebook` (`{assignment_id, title, version, gradebook, rows}`). */
+export interface GradebookRow {
+  /** 1 for the best; equal totals share a rank; null without a grade. */
+  rank: number | null;
+  student_id: number;
+  student: string;
+  total: number | null;
+  attempt: number | null;
+  attempts: number;
+  job_id: number | null;
+  version: number | null;
+  graded_at: string | null;
+  recording: string | null;
 }
 
 export function assignmentName(a: Assignment): string {
-  return a.spec?.title ?? `Assignment ${a.id}`;
+  return a.spec.title || `Assignment ${a.id}`;
 }
 
-/** Every assignment of every course the caller sees; `null` when the server has no grading API. */
-export async function loadAssignments(): Promise<Assignment[] | null> {
-  const courses = list<{ id: number }>(await api("GET", "/api/courses"));
-  try {
-    const per = await Promise.all(courses.map((c) => api("GET", `/api/courses/${c.id}/assignments`).then((v) => list<Assignment>(v))));
-    return per.flat();
-  } catch (e) {
-    if (isMissing(e)) return null;
-    throw e;
-  }
+/** Every assignment of every course the caller sees. */
+export async function loadAssignments(): Promise<Assignment[]> {
+  const courses = await api<Course[]>("GET", "/api/courses");
+  const per = await Promise.all(courses.map((c) => api<Assignment[]>("GET", `/api/courses/${c.id}/assignments`)));
+  return per.flat();
 }
 
 /** The attempt that ran this job, if it was one (searching the caller's assignments). */
 export async function attemptOfJob(jobId: number): Promise<{ assignment: Assignment; attempt: Attempt } | null> {
-  const as = await loadAssignments();
-  if (!as) return null;
-  for (const a of as) {
-    const atts = list<Attempt>(await api("GET", `/api/assignments/${a.id}/attempts`).catch(() => []));
+  for (const a of await loadAssignments()) {
+    const atts = await api<Attempt[]>("GET", `/api/assignments/${a.id}/attempts`);
     const att = atts.find((t) => t.job_id === jobId);
     if (att) return { assignment: a, attempt: att };
   }

@@ -3,8 +3,8 @@
 // reload without any server-side routing.
 
 import "./style.css";
-import { api, ApiError, type Me } from "./api";
-import { h } from "./ui";
+import { api, ApiError, type User } from "./api";
+import { h, handler } from "./ui";
 import { loginPage } from "./pages/login";
 import { dashboardPage } from "./pages/dashboard";
 import { submitPage } from "./pages/submit";
@@ -17,7 +17,7 @@ import { peoplePage } from "./pages/people";
 import { rigsPage } from "./pages/rigs";
 
 export interface Ctx {
-  me: Me;
+  me: User;
   params: Record<string, string>;
   query: URLSearchParams;
   /** Called when the page is left: close sockets, stop timers. */
@@ -55,14 +55,14 @@ const routes: Route[] = [
   route("/people", "Students and courses", peoplePage, true),
 ];
 
-let me: Me | null = null;
+let me: User | null = null;
 let leaving: (() => void)[] = [];
 
-function isStaff(m: Me): boolean {
+function isStaff(m: User): boolean {
   return m.role === "instructor" || m.role === "admin";
 }
 
-function nav(m: Me | null): HTMLElement {
+function nav(m: User | null): HTMLElement {
   const link = (href: string, text: string) => h("a", { href: `#${href}` }, text);
   const items: HTMLElement[] = [];
   if (m) {
@@ -82,11 +82,11 @@ function nav(m: Me | null): HTMLElement {
         {
           type: "button",
           class: "link",
-          onclick: async () => {
+          onclick: handler(async () => {
             await api("POST", "/api/logout").catch(() => undefined);
             me = null;
             location.hash = "#/login";
-          },
+          }),
         },
         "Log out",
       )
@@ -123,7 +123,7 @@ async function render(): Promise<void> {
 
   if (me === null && path !== "/login") {
     try {
-      me = await api<Me>("GET", "/api/me");
+      me = await api<User>("GET", "/api/me");
     } catch (e) {
       if (!(e instanceof ApiError) || e.status === 401 || e.status === 0 || e.status === 404) {
         location.hash = `#/login?next=${encodeURIComponent(raw)}`;

@@ -3,23 +3,33 @@
 
 export type Columns = Record<string, Float64Array>;
 
-/** Parse the interchange CSV into named columns; says which line is wrong. */
+/**
+ * Parse the interchange CSV into named columns. Blank lines and `#` comment lines
+ * are skipped; an error names the file's line (1-based) and the column at fault.
+ */
 export function parseCsv(text: string): Columns {
-  const lines = text.split(/\r?\n/).filter((l) => l.trim() !== "" && !l.startsWith("#"));
-  if (lines.length < 2) throw new Error("the recording is empty");
-  const names = lines[0].split(",").map((s) => s.trim());
+  const rows: { line: number; text: string }[] = [];
+  text.split(/\r?\n/).forEach((l, i) => {
+    if (l.trim() !== "" && !l.startsWith("#")) rows.push({ line: i + 1, text: l });
+  });
+  if (rows.length < 2) throw new Error("the recording is empty");
+  const names = rows[0].text.split(",").map((s) => s.trim());
   for (const need of ["t", "x", "theta", "u"]) {
     if (!names.includes(need)) throw new Error(`the recording has no "${need}" column`);
   }
-  const n = lines.length - 1;
+  const n = rows.length - 1;
   const cols: Columns = {};
   for (const name of names) cols[name] = new Float64Array(n);
   for (let i = 0; i < n; i++) {
-    const cells = lines[i + 1].split(",");
+    const { line, text: row } = rows[i + 1];
+    const cells = row.split(",");
+    if (cells.length !== names.length) {
+      throw new Error(`recording line ${line}: ${cells.length} values for ${names.length} columns`);
+    }
     for (let k = 0; k < names.length; k++) {
       const v = Number(cells[k]);
-      if (cells[k] === undefined || cells[k].trim() === "" || Number.isNaN(v)) {
-        throw new Error(`recording line ${i + 2}: column "${names[k]}" is not a number`);
+      if (cells[k].trim() === "" || !Number.isFinite(v)) {
+        throw new Error(`recording line ${line}: column "${names[k]}" is not a number`);
       }
       cols[names[k]][i] = v;
     }
@@ -48,7 +58,7 @@ export function decimate(cols: Columns, max = 6000): Columns {
 
 /** Linear interpolation of (ts, ys) at the times `at` (null outside). */
 export function resample(ts: ArrayLike<number>, ys: ArrayLike<number>, at: ArrayLike<number>): (number | null)[] {
-  const out: (number | null)[] = new Array(at.length);
+  const out = new Array<number | null>(at.length);
   let j = 0;
   for (let i = 0; i < at.length; i++) {
     const t = at[i];

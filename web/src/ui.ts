@@ -14,7 +14,7 @@ export function h<K extends keyof HTMLElementTagNameMap>(
   for (const [k, v] of Object.entries(attrs)) {
     if (v === null || v === undefined || v === false) continue;
     if (k.startsWith("on") && typeof v === "function") {
-      el.addEventListener(k.slice(2).toLowerCase(), v as EventListener);
+      el.addEventListener(k.slice(2).toLowerCase(), v);
     } else if (k === "class") {
       el.className = String(v);
     } else if (k === "value" && "value" in el) {
@@ -30,6 +30,17 @@ export function h<K extends keyof HTMLElementTagNameMap>(
     el.append(c instanceof Node ? c : String(c));
   }
   return el;
+}
+
+/**
+ * An async event listener for `addEventListener`: the listener reports its own
+ * failures on the page; one it did not catch goes to the console instead of
+ * becoming an unhandled rejection.
+ */
+export function handler<E extends Event>(listener: (e: E) => Promise<void>): (e: E) => void {
+  return (e) => {
+    listener(e).catch((err: unknown) => console.error(err));
+  };
 }
 
 let fieldSeq = 0;

@@ -1,10 +1,10 @@
 // Assignments: the experiment every attempt runs, the rules, and the
 // criteria it is graded by (a metric, a threshold or a scoring band, a weight).
 
-import { api, list } from "../api";
+import { api, type Course } from "../api";
 import { assignmentName, loadAssignments, type Assignment, type AssignmentSpec, type Criterion } from "../assignments-api";
 import type { Ctx } from "../main";
-import { field, fmtTime, fromLocalInput, h, numberInput, select, showError, showOk, statusBox, table, toLocalInput } from "../ui";
+import { field, fmtTime, fromLocalInput, h, numberInput, select, showError, showOk, statusBox, table, toLocalInput, handler } from "../ui";
 
 export const METRICS: [string, string][] = [
   ["settling_time_s", "Settling time (s)"],
@@ -22,11 +22,6 @@ export const METRICS: [string, string][] = [
   ["time_to_upright_s", "Swing-up: time to upright (s)"],
   ["stayed_balanced", "Swing-up: stayed balanced (yes/no)"],
 ];
-
-interface Course {
-  id: number;
-  name: string;
-}
 
 function criterionRow(c: Criterion, onRemove: (row: HTMLElement) => void): HTMLElement {
   const metric = select("metric", METRICS, c.metric);
@@ -84,7 +79,7 @@ export async function assignmentsPage(root: HTMLElement, _ctx: Ctx): Promise<voi
   root.append(h("h1", {}, "Assignments"));
   const status = statusBox();
   const listBox = h("div", {}, h("p", {}, "Loading…"));
-  const courses = list<Course>(await api("GET", "/api/courses").catch(() => []));
+  const courses = await api<Course[]>("GET", "/api/courses");
 
 
   // --- the form (create, or edit the one picked from the list)
@@ -200,7 +195,7 @@ export async function assignmentsPage(root: HTMLElement, _ctx: Ctx): Promise<voi
     crits,
     h("div", { class: "buttons" }, addBtn, saveBtn, h("button", { type: "button", class: "secondary", onclick: () => resetDefaults() }, "New instead")),
   );
-  form.addEventListener("submit", async (e) => {
+  form.addEventListener("submit", handler(async (e) => {
     e.preventDefault();
     try {
       const b = body();
@@ -219,17 +214,12 @@ export async function assignmentsPage(root: HTMLElement, _ctx: Ctx): Promise<voi
     } catch (err) {
       showError(status, err);
     }
-  });
+  }));
 
   const courseName = (id: number) => courses.find((c) => c.id === id)?.name ?? `course ${id}`;
   const refresh = async () => {
     try {
       const as = await loadAssignments();
-      if (as === null) {
-        listBox.replaceChildren(h("p", { class: "status" }, "This server does not offer assignments yet (the grading service is not installed). The form below shows what an assignment holds."));
-        saveBtn.disabled = true;
-        return;
-      }
       listBox.replaceChildren(
         as.length
           ? table(

@@ -1,47 +1,25 @@
-import { api, jobPosition, list, type Job } from "../api";
+import { api, finished, type Job, type Rig, type Slot } from "../api";
 import { assignmentName, loadAssignments, type StudentGrade } from "../assignments-api";
 import type { Ctx } from "../main";
 import { badge, fmt, fmtTime, h, showError, statusBox, table } from "../ui";
 
-export interface Rig {
-  name: string;
-  backend: string;
-  status: string;
-  open_queue: boolean;
-  queued: number;
-  running_job: number | null;
-  current_slot: Slot | null;
-  device?: string | null;
-  params_file?: string | null;
-}
-
-export interface Slot {
-  id: number;
-  rig: string;
-  start: string;
-  end: string;
-  course_id: number | null;
-  student: string | null;
-  booked_by: string | null;
-}
-
 export async function loadRigs(): Promise<Rig[]> {
-  return list<Rig>(await api("GET", "/api/rigs"));
+  return api<Rig[]>("GET", "/api/rigs");
 }
 
 export async function loadSlots(rigs: Rig[]): Promise<Slot[]> {
-  const all = await Promise.all(rigs.map((r) => api("GET", `/api/rigs/${encodeURIComponent(r.name)}/slots`).then((v) => list<Slot>(v))));
+  const all = await Promise.all(rigs.map((r) => api<Slot[]>("GET", `/api/rigs/${encodeURIComponent(r.name)}/slots`)));
   return all.flat().sort((a, b) => a.start.localeCompare(b.start));
 }
 
 function jobRow(j: Job): (Node | string)[] {
-  const pos = jobPosition(j);
-  const finished = !["queued", "running"].includes(j.status);
+  const pos = j.position;
+  const done = finished(j);
   return [
-    h("a", { href: `#/jobs/${j.id}${finished ? "" : "/live"}` }, `#${j.id}`),
+    h("a", { href: `#/jobs/${j.id}${done ? "" : "/live"}` }, `#${j.id}`),
     fmtTime(j.created_at),
-    j.target ?? "—",
-    j.configuration ?? "—",
+    j.target,
+    j.configuration,
     badge(j.status),
     pos === null ? "—" : String(pos + 1),
     h(
@@ -49,7 +27,7 @@ function jobRow(j: Job): (Node | string)[] {
       { class: "actions" },
       h("a", { href: `#/jobs/${j.id}/live` }, "Live"),
       " ",
-      finished ? h("a", { href: `#/jobs/${j.id}` }, "Results") : null,
+      done ? h("a", { href: `#/jobs/${j.id}` }, "Results") : null,
     ),
   ];
 }
@@ -76,10 +54,10 @@ export async function dashboardPage(root: HTMLElement, ctx: Ctx): Promise<void> 
   const refreshJobs = async () => {
     if (left) return;
     try {
-      const jobs = list<Job>(await api("GET", "/api/jobs?limit=50"));
+      const jobs = await api<Job[]>("GET", "/api/jobs?limit=50");
       // Never rebuild the table under a keyboard user's focus.
       if (jobsList.contains(document.activeElement)) {
-        timer = window.setTimeout(refreshJobs, 2000);
+        timer = window.setTimeout(() => void refreshJobs(), 2000);
         return;
       }
       jobsList.replaceChildren(
@@ -88,7 +66,7 @@ export async function dashboardPage(root: HTMLElement, ctx: Ctx): Promise<void> 
           : h("p", {}, "No experiments yet."),
       );
       const active = jobs.some((j) => j.status === "queued" || j.status === "running");
-      timer = window.setTimeout(refreshJobs, active ? 2000 : 10000);
+      timer = window.setTimeout(() => void refreshJobs(), active ? 2000 : 10000);
     } catch (e) {
       showError(jobsList, e);
     }
@@ -106,9 +84,9 @@ export async function dashboardPage(root: HTMLElement, ctx: Ctx): Promise<void> 
       const mine = (s: Slot) => s.booked_by === ctx.me.name;
       const act = (s: Slot) => {
         if (mine(s))
-          return h("button", { type: "button", class: "small", onclick: () => book(s, false) }, "Cancel booking");
+          return h("button", { type: "button", class: "small", onclick: () => void book(s, false) }, "Cancel booking");
         if (!s.booked_by && ctx.me.role === "student")
-          return h("button", { type: "button", class: "small", onclick: () => book(s, true) }, "Book");
+          return h("button", { type: "button", class: "small", onclick: () => void book(s, true) }, "Book");
         return s.booked_by ? `booked by ${s.booked_by}` : "free";
       };
       bookList.replaceChildren(
@@ -138,13 +116,9 @@ export async function dashboardPage(root: HTMLElement, ctx: Ctx): Promise<void> 
   const refreshAssignments = async () => {
     try {
       const as = await loadAssignments();
-      if (as === null) {
-        asgList.replaceChildren(h("p", {}, "This server does not offer assignments yet."));
-        return;
-      }
       const student = ctx.me.role === "student";
       const grades = student
-        ? list<StudentGrade>(await api("GET", `/api/students/${encodeURIComponent(ctx.me.name)}/grades`).catch(() => ({ rows: [] })), "rows")
+        ? (await api<{ rows: StudentGrade[] }>("GET", `/api/students/${encodeURIComponent(ctx.me.name)}/grades`)).rows
         : [];
       const gradeOf = (id: number) => grades.find((g) => g.assignment_id === id);
       asgList.replaceChildren(

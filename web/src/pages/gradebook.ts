@@ -2,30 +2,15 @@
 // that counts (best or last, as the instructor chooses), and the CSV export
 // for the learning management system.
 
-import { api, list } from "../api";
-import { assignmentName, loadAssignments } from "../assignments-api";
+import { api } from "../api";
+import { assignmentName, loadAssignments, type GradebookRow } from "../assignments-api";
 import type { Ctx } from "../main";
 import { field, fmt, fmtTime, h, select, showError, statusBox, table } from "../ui";
-
-interface Row {
-  rank: number | null;
-  student: string;
-  total: number | null;
-  attempt: number | null;
-  attempts: number;
-  job_id: number | null;
-  version: number | null;
-  graded_at: string | null;
-}
 
 export async function gradebookPage(root: HTMLElement, ctx: Ctx): Promise<void> {
   root.append(h("h1", {}, "Gradebook"));
   const status = statusBox();
   const assignments = await loadAssignments();
-  if (assignments === null) {
-    root.append(h("p", { class: "status" }, "This server does not offer assignments yet, so there is no gradebook."));
-    return;
-  }
   if (assignments.length === 0) {
     root.append(h("p", {}, "No assignments yet. ", h("a", { href: "#/assignments" }, "Create one.")));
     return;
@@ -41,7 +26,7 @@ export async function gradebookPage(root: HTMLElement, ctx: Ctx): Promise<void> 
     exportLink.href = `/api/assignments/${asg.value}/gradebook.csv?${q}`;
     exportLink.setAttribute("download", `gradebook-${asg.value}-${mode.value}.csv`);
     try {
-      const rows = list<Row>(await api("GET", `/api/assignments/${asg.value}/gradebook?${q}`), "rows");
+      const { rows } = await api<{ rows: GradebookRow[] }>("GET", `/api/assignments/${asg.value}/gradebook?${q}`);
       box.replaceChildren(
         rows.length
           ? table(

@@ -2,13 +2,13 @@
 // job's (or a rig's) WebSocket stream; the queue position while waiting and
 // the loop's timing telemetry.
 
-import { api, apiText, jobPosition, type Job } from "../api";
+import { api, apiText, type Job, type JobStatus } from "../api";
 import { parseCsv } from "../recording";
 import { explainStop } from "../explain";
 import type { Ctx } from "../main";
 import { PALETTE, StripChart } from "../plots";
 import { RigCanvas } from "../rig-canvas";
-import { badge, fmt, fmtTime, h, showError, statusBox, fmtValue } from "../ui";
+import { badge, fmt, fmtTime, h, showError, statusBox, fmtValue, handler } from "../ui";
 
 interface Frame {
   type: "frame";
@@ -21,7 +21,7 @@ interface Frame {
 }
 type Msg =
   | Frame
-  | { type: "status"; status: string; position?: number | null; estimated_start?: string | null; started_at?: string; job?: Job }
+  | { type: "status"; status: JobStatus; position?: number | null; estimated_start?: string | null; started_at?: string; job?: Job }
   | { type: "lagged"; missed: number }
   | { type: "rig"; status: string; job: number | null; queued: number };
 
@@ -30,7 +30,7 @@ const FINAL = ["done", "failed", "cancelled", "interrupted"];
 export async function livePage(root: HTMLElement, ctx: Ctx): Promise<void> {
   const jobId = ctx.params.id ? Number(ctx.params.id) : null;
   const rigName = ctx.params.rig ?? null;
-  const wsPath = jobId !== null ? `/api/jobs/${jobId}/live` : `/api/rigs/${encodeURIComponent(rigName!)}/live`;
+  const wsPath = jobId !== null ? `/api/jobs/${jobId}/live` : `/api/rigs/${encodeURIComponent(rigName ?? "")}/live`;
 
   const title = h("h1", {}, jobId !== null ? `Experiment #${jobId}: live` : `Rig ${rigName}: live`);
   const statusLine = h("p", { class: "live-status", role: "status", "aria-live": "polite" }, "Connecting…");
@@ -138,20 +138,20 @@ export async function livePage(root: HTMLElement, ctx: Ctx): Promise<void> {
     try {
       const j = await api<Job>("GET", `/api/jobs/${jobId}`);
       if (j.telemetry) serverTel = j.telemetry;
-      if (!FINAL.includes(j.status)) pollTimer = window.setTimeout(poll, 2000);
+      if (!FINAL.includes(j.status)) pollTimer = window.setTimeout(() => void poll(), 2000);
     } catch {
       /* the socket reports problems */
     }
   };
   if (jobId !== null) {
     const cancel = h("button", { type: "button", class: "secondary" }, "Cancel this experiment");
-    cancel.addEventListener("click", async () => {
+    cancel.addEventListener("click", handler(async () => {
       try {
         await api("POST", `/api/jobs/${jobId}/cancel`);
       } catch (e) {
         showError(msgBox, e);
       }
-    });
+    }));
     actions.append(cancel);
     void poll();
   }
@@ -184,7 +184,7 @@ export async function livePage(root: HTMLElement, ctx: Ctx): Promise<void> {
       case "status": {
         const extra = m.status === "running" && m.started_at ? `since ${fmtTime(m.started_at)}` : "";
         setStatus(m.status, extra);
-        const pos = m.status === "queued" ? (m.position ?? (m.job ? jobPosition(m.job) : null)) : null;
+        const pos = m.status === "queued" ? (m.position ?? null) : null;
         if (m.status === "queued") {
           queueBox.hidden = false;
           queueBox.replaceChildren(

@@ -1,7 +1,7 @@
-import { api, type Me } from "../api";
-import { field, h, showError, statusBox } from "../ui";
+import { api, type User } from "../api";
+import { field, h, showError, statusBox, handler } from "../ui";
 
-export function loginPage(root: HTMLElement, query: URLSearchParams, onLogin: (m: Me) => void): void {
+export function loginPage(root: HTMLElement, query: URLSearchParams, onLogin: (m: User) => void): void {
   const name = h("input", { name: "name", autocomplete: "username", required: true, autocapitalize: "off" });
   const password = h("input", { name: "password", type: "password", autocomplete: "current-password", required: true });
   const status = statusBox();
@@ -15,23 +15,22 @@ export function loginPage(root: HTMLElement, query: URLSearchParams, onLogin: (m
     h("button", { type: "submit" }, "Log in"),
     status,
   );
-  form.addEventListener("submit", async (e) => {
+  form.addEventListener("submit", handler(async (e) => {
     e.preventDefault();
     status.textContent = "Logging in…";
     status.className = "status";
     try {
-      const res = await api<{ user?: Me } & Partial<Me>>("POST", "/api/login", {
+      const { user } = await api<{ user: User }>("POST", "/api/login", {
         name: name.value.trim(),
         password: password.value,
       });
-      const m = res.user ?? (res as Me);
-      onLogin(m);
+      onLogin(user);
       location.hash = `#${query.get("next") || "/"}`;
     } catch (err) {
       showError(status, err);
       password.select();
     }
-  });
+  }));
   root.append(form);
   name.focus();
 }

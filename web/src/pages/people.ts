@@ -1,16 +1,9 @@
 // Students and courses: create courses, add students one by one or from a
 // CSV roster (header name,password).
 
-import { api, list, type Me } from "../api";
+import { api, type Course, type RosterResult, type User } from "../api";
 import type { Ctx } from "../main";
-import { field, h, select, showError, showOk, statusBox, table } from "../ui";
-
-interface Course {
-  id: number;
-  name: string;
-  instructor?: { id: number; name: string };
-  members?: Me[];
-}
+import { field, h, select, showError, showOk, statusBox, table, handler } from "../ui";
 
 export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
   const status = statusBox();
@@ -22,12 +15,12 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
   const rosterCourse = select("roster-course", []);
   const refresh = async () => {
     try {
-      courses = list<Course>(await api("GET", "/api/courses"));
+      courses = await api<Course[]>("GET", "/api/courses");
       coursesBox.replaceChildren(
         courses.length
           ? table(
               ["Course", "Instructor", "Students"],
-              courses.map((c) => [c.name, c.instructor?.name ?? "—", (c.members ?? []).map((m) => m.name).join(", ") || "none yet"]),
+              courses.map((c) => [c.name, c.instructor.name, c.members.map((m) => m.name).join(", ") || "none yet"]),
             )
           : h("p", {}, "No courses yet."),
       );
@@ -37,7 +30,7 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
         if (keep) s.value = keep;
         else if (courses.length) s.value = String(courses[courses.length - 1].id);
       }
-      const users = list<Me>(await api("GET", "/api/users"));
+      const users = await api<User[]>("GET", "/api/users");
       usersBox.replaceChildren(table(["Name", "Role"], users.map((u) => [u.name, u.role])));
     } catch (e) {
       showError(status, e);
@@ -47,7 +40,7 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
   // New course.
   const cname = h("input", { name: "course-name", required: true });
   const courseForm = h("form", { class: "card" }, h("h2", {}, "New course"), field("Course name", cname), h("button", { type: "submit" }, "Create course"));
-  courseForm.addEventListener("submit", async (e) => {
+  courseForm.addEventListener("submit", handler(async (e) => {
     e.preventDefault();
     try {
       const c = await api<Course>("POST", "/api/courses", { name: cname.value.trim() });
@@ -58,7 +51,7 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
     } catch (err) {
       showError(status, err);
     }
-  });
+  }));
 
   // New student, optionally enrolled in a course.
   const sname = h("input", { name: "student-name", required: true, autocomplete: "off", pattern: "[A-Za-z0-9._-]{1,64}" });
@@ -74,10 +67,10 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
     field("Enrol in course", courseSel),
     h("button", { type: "submit" }, "Add"),
   );
-  studentForm.addEventListener("submit", async (e) => {
+  studentForm.addEventListener("submit", handler(async (e) => {
     e.preventDefault();
     try {
-      const u = await api<Me>("POST", "/api/users", { name: sname.value.trim(), password: spass.value, role: roleSel.value });
+      const u = await api<User>("POST", "/api/users", { name: sname.value.trim(), password: spass.value, role: roleSel.value });
       if (courseSel.value) await api("POST", `/api/courses/${courseSel.value}/members`, { user: u.name });
       showOk(status, `${u.name} added${courseSel.value ? " and enrolled" : ""}.`);
       sname.value = spass.value = "";
@@ -85,15 +78,15 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
     } catch (err) {
       showError(status, err);
     }
-  });
+  }));
 
   // Roster import: a CSV file or pasted text.
   const rosterText = h("textarea", { name: "roster", rows: "5", placeholder: "name,password\nbob,a-long-password\n…" });
   const rosterFile = h("input", { type: "file", accept: ".csv,text/csv", name: "roster-file" });
-  rosterFile.addEventListener("change", async () => {
+  rosterFile.addEventListener("change", handler(async () => {
     const f = rosterFile.files?.[0];
     if (f) rosterText.value = await f.text();
-  });
+  }));
   const rosterForm = h(
     "form",
     { class: "card" },
@@ -103,20 +96,20 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
     field("…or paste the CSV (header name,password)", rosterText),
     h("button", { type: "submit" }, "Import"),
   );
-  rosterForm.addEventListener("submit", async (e) => {
+  rosterForm.addEventListener("submit", handler(async (e) => {
     e.preventDefault();
     try {
       if (!rosterCourse.value) throw new Error("Choose the course the roster is for.");
-      const res = await api<{ created?: string[]; enrolled?: string[] }>("POST", `/api/courses/${rosterCourse.value}/roster`, undefined, {
+      const res = await api<RosterResult>("POST", `/api/courses/${rosterCourse.value}/roster`, undefined, {
         text: rosterText.value,
         contentType: "text/csv",
       });
-      showOk(status, `Roster imported: ${res.created?.length ?? 0} new students, ${res.enrolled?.length ?? 0} enrolled.`);
+      showOk(status, `Roster imported: ${res.created.length} new students, ${res.enrolled.length} enrolled.`);
       await refresh();
     } catch (err) {
       showError(status, err);
     }
-  });
+  }));
 
   root.append(
     h("h1", {}, "Students and courses"),

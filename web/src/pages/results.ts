@@ -3,8 +3,8 @@
 // evidence, the recording as CSV (interchange format), and the mismatch
 // diagnosis against the declared model (./diagnosis.ts).
 
-import { api, apiText, list, ownerName, waitFinished, type Grade, type Job } from "../api";
-import { assignmentName, attemptOfJob } from "../assignments-api";
+import { api, apiText, finished, waitFinished, type Job } from "../api";
+import { assignmentName, attemptOfJob, type GradeRecord } from "../assignments-api";
 import { explainStop } from "../explain";
 import type { Ctx } from "../main";
 import { parseCsv, type Columns } from "../recording";
@@ -14,14 +14,14 @@ import { badge, fmt, fmtComplex, fmtTime, h, showError, statusBox, table, fmtVal
 
 const same = (a: unknown, b: unknown) => JSON.stringify(a) === JSON.stringify(b);
 
-function sameGains(a: number[] | undefined, b: number[] | undefined): boolean {
-  if (!a || !b || a.length !== b.length) return false;
+function sameGains(a: number[], b: number[]): boolean {
+  if (a.length !== b.length) return false;
   return a.every((v, i) => Math.abs(v - b[i]) <= 1e-9 * Math.max(1, Math.abs(v)));
 }
 
 /** The virtual run of the same experiment: an existing one, or a new one. */
 async function virtualTwin(job: Job, mayCreate: boolean): Promise<Job | null> {
-  const mine = list<Job>(await api("GET", "/api/jobs?limit=100"));
+  const mine = await api<Job[]>("GET", "/api/jobs?limit=100");
   const twin = mine.find(
     (j) =>
       j.id !== job.id &&
@@ -33,7 +33,7 @@ async function virtualTwin(job: Job, mayCreate: boolean): Promise<Job | null> {
       sameGains(j.gains, job.gains),
   );
   if (twin) return twin;
-  if (!mayCreate || !job.gains) return null;
+  if (!mayCreate) return null;
   const created = await api<Job>(
     "POST",
     "/api/jobs",
@@ -52,36 +52,28 @@ function metricsList(m: Record<string, unknown> | null | undefined, id: string):
   );
 }
 
-/**
- * A grade as the grading service reports it: `{total, criteria: [{metric,
- * value, score, weight, points, note}]}` (percent), possibly wrapped with the
- * assignment version and the metrics (`{score: {...}, metrics, version}`).
- */
-function gradeView(g: Grade): HTMLElement {
-  const inner = (g.score && typeof g.score === "object" ? (g.score as Grade) : g) as Grade;
-  const total = typeof inner.total === "number" ? inner.total : typeof g.score === "number" ? g.score : undefined;
-  const crit = Array.isArray(inner.criteria) ? inner.criteria : [];
-  const version = g.assignment_version ?? g.version;
+/** A grading: the total (percent) and each criterion's value, rule and score (the evidence). */
+function gradeView(g: GradeRecord): HTMLElement {
+  const crit = g.score?.criteria ?? [];
   return h(
     "div",
     { id: "grade" },
-    h("p", { class: "score" }, "Score: ", h("strong", {}, total === undefined ? "—" : `${fmt(total, 1)} / 100`), version !== undefined ? ` (criteria version ${version})` : ""),
+    h("p", { class: "score" }, "Score: ", h("strong", {}, g.total === null ? "—" : `${fmt(g.total, 1)} / 100`), ` (criteria version ${g.version})`),
     crit.length
       ? table(
           ["Criterion (metric)", "Value", "Rule", "Weight", "Score (0–1)", "Points"],
           crit.map((c) => [
-            String(c.metric ?? "—").replace(/_/g, " "),
-            typeof c.value === "number" ? fmt(c.value, 4) : "—",
-            String(c.note ?? "—"),
-            c.weight === undefined ? "—" : String(c.weight),
-            c.score === undefined ? "—" : fmt(Number(c.score), 2),
-            c.points === undefined ? "—" : fmt(Number(c.points), 1),
+            c.metric.replace(/_/g, " "),
+            c.value === null ? "—" : fmt(c.value, 4),
+            c.note || "—",
+            String(c.weight),
+            fmt(c.score, 2),
+            fmt(c.points, 1),
           ]),
           "How the grade was computed: the evidence",
         )
       : null,
-    g.metrics ? h("details", {}, h("summary", {}, "All metrics of the graded run"), metricsList(g.metrics as Record<string, unknown>, "grade-metrics")) : null,
-    g.evidence ? h("details", {}, h("summary", {}, "Evidence"), h("pre", {}, JSON.stringify(g.evidence, null, 2))) : null,
+    g.metrics ? h("details", {}, h("summary", {}, "All metrics of the graded run"), metricsList(g.metrics, "grade-metrics")) : null,
   );
 }
 
@@ -96,11 +88,11 @@ export async function resultsPage(root: HTMLElement, ctx: Ctx): Promise<void> {
       "p",
       {},
       badge(job.status),
-      ` ${job.configuration ?? ""} on ${job.target === "virtual" ? "the virtual model" : `rig ${job.target}`}, by ${ownerName(job)}, ${fmtTime(job.finished_at ?? job.created_at)}.`,
+      ` ${job.configuration} on ${job.target === "virtual" ? "the virtual model" : `rig ${job.target}`}, by ${job.owner.name}, ${fmtTime(job.finished_at ?? job.created_at)}.`,
     ),
-    job.gains ? h("p", {}, "K = [", job.gains.map((k) => fmt(k, 3)).join(", "), "]") : null,
+    h("p", {}, "K = [", job.gains.map((k) => fmt(k, 3)).join(", "), "]"),
     job.closed_loop_poles ? h("p", {}, "Closed-loop eigenvalues: ", job.closed_loop_poles.map((e) => fmtComplex(e.re, e.im)).join(", ")) : null,
-    explainStop(job.stopped) ? h("p", { class: "status error" }, explainStop(job.stopped)!) : null,
+    explainStop(job.stopped) !== null ? h("p", { class: "status error" }, explainStop(job.stopped)) : null,
     job.error ? h("p", { class: "status error" }, job.error) : null,
     h(
       "p",
@@ -137,8 +129,8 @@ export async function resultsPage(root: HTMLElement, ctx: Ctx): Promise<void> {
       else {
         if (g.error) gradeBox.append(h("p", { class: "status error" }, `Not graded: ${g.error}`));
         if (g.note) gradeBox.append(h("p", { class: "hint" }, g.note));
-        gradeBox.append(gradeView(g as Grade));
-        if ((attempt.history?.length ?? 0) > 1) gradeBox.append(h("p", { class: "hint" }, `Graded ${attempt.history!.length} times (the criteria changed); this is the latest.`));
+        gradeBox.append(gradeView(g));
+        if (attempt.history.length > 1) gradeBox.append(h("p", { class: "hint" }, `Graded ${attempt.history.length} times (the criteria changed); this is the latest.`));
       }
     })
     .catch((e) => {
@@ -155,20 +147,19 @@ export async function resultsPage(root: HTMLElement, ctx: Ctx): Promise<void> {
     return;
   }
   // A finished run with a recording can be diagnosed against its declared model.
-  if (!["queued", "running"].includes(job.status)) root.append(diagnosisSection(id, job.target !== "virtual"));
+  if (finished(job)) root.append(diagnosisSection(id, job.target !== "virtual"));
   let overlay: Columns | null = null;
   let note = "This run is itself the virtual model's run.";
   if (job.target !== "virtual") {
     plotsStatus.textContent = "Loading the virtual model's run of the same job…";
     try {
-      const isOwner = typeof job.owner === "object" ? job.owner.id === ctx.me.id : ownerName(job) === ctx.me.name;
-      const twin = await virtualTwin(job, isOwner);
+      const twin = await virtualTwin(job, job.owner.id === ctx.me.id);
       if (twin) {
         overlay = parseCsv(await apiText(`/api/jobs/${twin.id}/recording.csv`));
         note = `Dotted grey: the virtual model's run of the same controller and reference (job #${twin.id}).`;
       } else note = "No virtual run of this job to compare with.";
     } catch (e) {
-      note = `The virtual run could not be loaded: ${e instanceof Error ? e.message : e}`;
+      note = `The virtual run could not be loaded: ${e instanceof Error ? e.message : String(e)}`;
     }
   }
   plotsStatus.className = "status";

@@ -1,9 +1,9 @@
 // Rigs and their status; instructors open or close a rig's queue.
 
-import { api } from "../api";
+import { api, type Rig } from "../api";
 import type { Ctx } from "../main";
-import { badge, fmtTime, h, showError, statusBox, table } from "../ui";
-import { loadRigs, type Rig } from "./dashboard";
+import { badge, fmtTime, h, showError, statusBox, table, handler } from "../ui";
+import { loadRigs } from "./dashboard";
 
 export async function rigsPage(root: HTMLElement, ctx: Ctx): Promise<void> {
   const staff = ctx.me.role !== "student";
@@ -16,7 +16,7 @@ export async function rigsPage(root: HTMLElement, ctx: Ctx): Promise<void> {
       const rigs = await loadRigs();
       // Never rebuild under a keyboard user's focus.
       if (box.contains(document.activeElement)) {
-        timer = window.setTimeout(refresh, 5000);
+        timer = window.setTimeout(() => void refresh(), 5000);
         return;
       }
       box.replaceChildren(
@@ -39,18 +39,18 @@ export async function rigsPage(root: HTMLElement, ctx: Ctx): Promise<void> {
     } catch (e) {
       showError(status, e);
     }
-    timer = window.setTimeout(refresh, 5000);
+    timer = window.setTimeout(() => void refresh(), 5000);
   };
   const openToggle = (r: Rig) => {
     const cb = h("input", { type: "checkbox", checked: r.open_queue, id: `open-${r.name}` });
-    cb.addEventListener("change", async () => {
+    cb.addEventListener("change", handler(async () => {
       try {
         await api("PATCH", `/api/rigs/${encodeURIComponent(r.name)}`, { open_queue: cb.checked });
       } catch (e) {
         cb.checked = !cb.checked;
         showError(status, e);
       }
-    });
+    }));
     const text = document.createTextNode(cb.checked ? "open" : "slots only");
     cb.addEventListener("change", () => (text.data = cb.checked ? "open" : "slots only"));
     return h("label", { for: cb.id, class: "radio" }, cb, text);

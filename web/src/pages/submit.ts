@@ -9,21 +9,19 @@ import {
   ApiError,
   apiText,
   idempotencyKey,
-
   waitFinished,
   type Configuration,
   type Controller,
   type Job,
   type JobSpec,
   type Reference,
-  type Simulation,
 } from "../api";
 import { explainEigen, explainError, explainStop } from "../explain";
 import type { Ctx } from "../main";
 import { framesToColumns, parseCsv } from "../recording";
 import { responsePlots } from "../response";
-import { field, fmt, fmtComplex, h, numberInput, select, showError, statusBox, table, fmtValue } from "../ui";
-import { assignmentName, type Assignment } from "../assignments-api";
+import { field, fmt, fmtComplex, h, numberInput, select, showError, statusBox, table, fmtValue, handler } from "../ui";
+import { assignmentName, type Assignment, type Attempt } from "../assignments-api";
 import { loadRigs } from "./dashboard";
 
 // The paper's designs (shared/spec/paper-reference.md) as starting points.
@@ -251,23 +249,23 @@ export async function submitPage(root: HTMLElement, ctx: Ctx): Promise<void> {
 
   const showProblem = (e: unknown) => {
     if (e instanceof ApiError) {
-      const body = (e.body ?? {}) as { error?: string; field?: string; reason?: string; simulation?: Simulation };
-      const msg = explainError(body.error, body.field, body.reason ?? e.message);
+      const body = e.body;
+      const msg = explainError(body?.error, body?.field, body?.reason ?? e.message);
       status.className = "status error";
       status.replaceChildren(h("strong", {}, msg));
-      const el = fieldInput(body.field);
+      const el = fieldInput(body?.field);
       if (el) {
         el.setAttribute("aria-invalid", "true");
         el.focus();
       }
-      if (body.simulation) {
+      if (body?.simulation) {
         const sim = body.simulation;
         const why = explainStop(sim.stopped);
         previewBox.hidden = false;
         previewTitle.textContent = "Why: the run simulated on the rig's model";
         previewBody.replaceChildren(
-          h("p", { class: "status error" }, why ?? `On the rig's model this controller is unsafe: ${body.reason ?? "see the simulated run"}.`),
-          sim.frames ? responsePlots(framesToColumns(sim.frames)) : h("p", {}, "(no simulated frames)"),
+          h("p", { class: "status error" }, why ?? `On the rig's model this controller is unsafe: ${body.reason}.`),
+          responsePlots(framesToColumns(sim.frames)),
         );
       }
     } else {
@@ -279,7 +277,7 @@ export async function submitPage(root: HTMLElement, ctx: Ctx): Promise<void> {
   const previewBtn = h("button", { type: "button", id: "preview" }, "Preview: design and simulate");
   const submitBtn = h("button", { type: "submit", id: "submit" }, "Submit experiment");
 
-  previewBtn.addEventListener("click", async () => {
+  previewBtn.addEventListener("click", handler(async () => {
     clearInvalid();
     previewBtn.disabled = true;
     status.className = "status";
@@ -297,12 +295,12 @@ export async function submitPage(root: HTMLElement, ctx: Ctx): Promise<void> {
     } finally {
       previewBtn.disabled = false;
     }
-  });
+  }));
 
   const renderPreview = (job: Job, run: ReturnType<typeof parseCsv> | null) => {
     previewBox.hidden = false;
     previewTitle.textContent = "Preview on the virtual model";
-    const K = job.gains ?? job.K ?? [];
+    const K = job.gains;
     const ev = job.closed_loop_poles ?? [];
     const m = job.metrics ?? {};
     const stop = explainStop(job.stopped);
@@ -360,7 +358,7 @@ export async function submitPage(root: HTMLElement, ctx: Ctx): Promise<void> {
     h("div", { class: "buttons" }, previewBtn, submitBtn),
     status,
   );
-  form.addEventListener("submit", async (e) => {
+  form.addEventListener("submit", handler(async (e) => {
     e.preventDefault();
     clearInvalid();
     submitBtn.disabled = true;
@@ -371,7 +369,7 @@ export async function submitPage(root: HTMLElement, ctx: Ctx): Promise<void> {
       if (assignment) {
         const body: Record<string, unknown> = { controller: controller() };
         if (target.value !== "virtual") body.target = target.value;
-        const att = await api<{ job: Job; number: number }>("POST", `/api/assignments/${assignment.id}/attempts`, body);
+        const att = await api<Attempt & { job: Job }>("POST", `/api/assignments/${assignment.id}/attempts`, body);
         job = att.job;
       } else {
         job = await api<Job>("POST", "/api/jobs", spec(target.value), { headers: { "Idempotency-Key": idempotencyKey() } });
@@ -382,6 +380,6 @@ export async function submitPage(root: HTMLElement, ctx: Ctx): Promise<void> {
     } finally {
       submitBtn.disabled = false;
     }
-  });
+  }));
   root.append(form, previewBox);
 }

@@ -1,18 +1,13 @@
 // The rig timetable: slots per rig (create, move, delete) and who booked them.
 
-import { api, list } from "../api";
+import { api, type Course, type Slot } from "../api";
 import type { Ctx } from "../main";
-import { field, fmtTime, fromLocalInput, h, select, showError, showOk, statusBox, table, toLocalInput } from "../ui";
-import { loadRigs, type Slot } from "./dashboard";
-
-interface Course {
-  id: number;
-  name: string;
-}
+import { field, fmtTime, fromLocalInput, h, select, showError, showOk, statusBox, table, toLocalInput, handler } from "../ui";
+import { loadRigs } from "./dashboard";
 
 export async function timetablePage(root: HTMLElement, _ctx: Ctx): Promise<void> {
   const rigs = await loadRigs();
-  const courses = list<Course>(await api("GET", "/api/courses").catch(() => []));
+  const courses = await api<Course[]>("GET", "/api/courses");
   if (rigs.length === 0) {
     root.append(h("h1", {}, "Rig timetable"), h("p", {}, "No rigs are configured."));
     return;
@@ -41,13 +36,13 @@ export async function timetablePage(root: HTMLElement, _ctx: Ctx): Promise<void>
 
   const refresh = async () => {
     try {
-      const slots = list<Slot>(await api("GET", `/api/rigs/${encodeURIComponent(rigSel.value)}/slots`));
+      const slots = await api<Slot[]>("GET", `/api/rigs/${encodeURIComponent(rigSel.value)}/slots`);
       const courseName = (id: number | null) => courses.find((c) => c.id === id)?.name ?? (id ? `course ${id}` : "—");
       listBox.replaceChildren(
         slots.length
           ? table(
               ["From", "To", "For", "Booked by", ""],
-              slots.map((s) => [fmtTime(s.start), fmtTime(s.end), s.student ? `student ${s.student}` : courseName(s.course_id), s.booked_by ?? "free", slotActions(s)]),
+              slots.map((s) => [fmtTime(s.start), fmtTime(s.end), s.student ? `student ${s.student}` : courseName(s.course_id ?? null), s.booked_by ?? "free", slotActions(s)]),
               `Slots on ${rigSel.value}`,
             )
           : h("p", {}, `No upcoming slots on ${rigSel.value}.`),
@@ -64,7 +59,7 @@ export async function timetablePage(root: HTMLElement, _ctx: Ctx): Promise<void>
     const del = h("button", { type: "button", class: "small danger" }, "Delete");
     const box = h("details", { class: "slot-edit" }, h("summary", {}, "Move or delete"), h("div", { class: "row2" }, ns, ne), h("div", { class: "buttons" }, move, del));
     move.addEventListener("click", () => void moveSlot(s, fromLocalInput(ns.value), fromLocalInput(ne.value)));
-    del.addEventListener("click", async () => {
+    del.addEventListener("click", handler(async () => {
       if (s.booked_by && !confirm(`${s.booked_by} has booked this slot. Delete it anyway?`)) return;
       try {
         await api("DELETE", `/api/slots/${s.id}`);
@@ -73,7 +68,7 @@ export async function timetablePage(root: HTMLElement, _ctx: Ctx): Promise<void>
       } catch (e) {
         showError(status, e);
       }
-    });
+    }));
     return box;
   };
 
@@ -96,7 +91,7 @@ export async function timetablePage(root: HTMLElement, _ctx: Ctx): Promise<void>
     h("div", { class: "row2" }, field("Bookable by", forKind), fCourse, fStudent),
     h("button", { type: "submit", id: "create-slot" }, "Create slot"),
   );
-  form.addEventListener("submit", async (e) => {
+  form.addEventListener("submit", handler(async (e) => {
     e.preventDefault();
     try {
       if (!start.value || !end.value) throw new Error("Give the slot's start and end.");
@@ -114,7 +109,7 @@ export async function timetablePage(root: HTMLElement, _ctx: Ctx): Promise<void>
     } catch (err) {
       showError(status, err);
     }
-  });
+  }));
   rigSel.addEventListener("change", () => void refresh());
 
   root.append(h("h1", {}, "Rig timetable"), field("Rig", rigSel), listBox, form, status);
