@@ -18,7 +18,7 @@ import typing
 
 from cartpole_lab_client import AuthenticatedClient, Client
 from cartpole_lab_client.api.crateauth import create_token, login
-from cartpole_lab_client.api.cratejobs import get, jobs_submit, recording_csv, recording_json
+from cartpole_lab_client.api.cratejobs import jobs_get, jobs_submit, recording_csv, recording_json
 from cartpole_lab_client.api.crateusers import me
 from cartpole_lab_client.models import LoginRequest, TokenRequest
 
@@ -77,7 +77,7 @@ def main(base, name, password):
     while job["status"] in ("queued", "running"):
         check(time.monotonic() < deadline, f"job {job['id']} is still {job['status']} after 60 s")
         time.sleep(0.1)
-        job = data(get.sync_detailed(job["id"], client=client))
+        job = data(jobs_get.sync_detailed(job["id"], client=client))
     check(job["status"] == "done", f"job {job['id']} ended {job['status']}: {job.get('error')}")
     check(job["stopped"] is None, f"the run was stopped: {job['stopped']}")
     check(job["gains"] == K_GANTRY, f"given gains came back as {job['gains']}")
