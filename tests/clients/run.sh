@@ -64,7 +64,7 @@ step "openapi-spec-validator accepts the served document" "$venv/bin/openapi-spe
 step "the served document is web/src/api/openapi.json" "$py" -c '
 import json, sys
 served, committed = (json.load(open(p)) for p in sys.argv[1:3])
-sys.exit(0 if served == committed else "differs: UPDATE_OPENAPI=1 cargo test --release -p server --test openapi_document")
+sys.exit(0 if served == committed else "differs: UPDATE_OPENAPI=1 cargo test --release -p server --test it openapi_document")
 ' "$work/openapi.json" web/src/api/openapi.json
 step "openapi-python-client generates the client" "$venv/bin/openapi-python-client" generate \
   --path "$work/openapi.json" --config "$here/python-client.yaml" --meta none \

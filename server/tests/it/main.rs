@@ -19,3 +19,4 @@ mod grading_assignment;
 mod grading_cli;
 mod grading_metrics;
 mod grading_paper;
+mod openapi_document;

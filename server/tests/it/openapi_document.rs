@@ -1,11 +1,10 @@
 //! The OpenAPI document the server serves is the one committed at
 //! `web/src/api/openapi.json`, from which the web's TypeScript types and the Python
 //! client are generated: a route or body change that is not regenerated fails here.
-//! `UPDATE_OPENAPI=1 cargo test --release -p server --test openapi_document` rewrites
-//! the copy (then `npm run api:types` in `web/` regenerates the types).
+//! `UPDATE_OPENAPI=1 cargo test --release -p server --test it openapi_document`
+//! rewrites the copy (then `npm run api:types` in `web/` regenerates the types).
 
-mod common;
-use common::*;
+use crate::common::*;
 use serde_json::Value;
 use std::path::PathBuf;
 
@@ -34,7 +33,7 @@ async fn the_committed_document_is_the_served_one() {
         let changed: Vec<String> = changed_paths(&committed, &served);
         panic!(
             "web/src/api/openapi.json is not what the server serves (differs at {}); \
-             regenerate it: UPDATE_OPENAPI=1 cargo test --release -p server --test \
+             regenerate it: UPDATE_OPENAPI=1 cargo test --release -p server --test it \
              openapi_document, then `npm run api:types` in web/",
             changed.join(", ")
         );
