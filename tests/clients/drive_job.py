@@ -10,17 +10,35 @@ pole-placement gains, waits for it to end, reads its result and its recording
 """
 
 import csv
+import importlib
 import io
 import json
+import pkgutil
 import sys
 import time
 import typing
 
+import cartpole_lab_client.api
 from cartpole_lab_client import AuthenticatedClient, Client
-from cartpole_lab_client.api.crateauth import create_token, login
-from cartpole_lab_client.api.cratejobs import jobs_get, jobs_submit, recording_csv, recording_json
-from cartpole_lab_client.api.crateusers import me
 from cartpole_lab_client.models import LoginRequest, TokenRequest
+
+
+def endpoint(operation_id):
+    """The generated module of an operation. The generator groups them in packages
+    named after the document's tags (`api/<tag>/<operation_id>.py`); a notebook
+    imports it from its package, the test finds it by its operationId alone."""
+    api = cartpole_lab_client.api
+    for tag in pkgutil.iter_modules(api.__path__):
+        try:
+            return importlib.import_module(f"{api.__name__}.{tag.name}.{operation_id}")
+        except ModuleNotFoundError:
+            continue
+    raise SystemExit(f"drive_job: the generated client has no operation {operation_id}")
+
+
+login, create_token, me = endpoint("login"), endpoint("create_token"), endpoint("me")
+jobs_submit, jobs_get = endpoint("jobs_submit"), endpoint("jobs_get")
+recording_csv, recording_json = endpoint("recording_csv"), endpoint("recording_json")
 
 # The paper's gantry pole-placement gains (shared/spec/paper-reference.md).
 K_GANTRY = [134.67, 45.15, -55.60, 4.09, -146.18]
