@@ -42,6 +42,19 @@ pub struct Args {
     /// generator`).
     #[arg(long, value_name = "N")]
     pub generated: Option<u64>,
+    /// With `--generated`: score the truth with its nuisance (parameters within
+    /// tolerance, a finer integrator, sensor noise, sampling jitter, another
+    /// velocity estimate), without it (the replay model itself), or both.
+    #[arg(long, value_enum, default_value_t = NuisanceMode::Both)]
+    pub nuisance: NuisanceMode,
+}
+
+/// Which generated truths the benchmark scores.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NuisanceMode {
+    Both,
+    With,
+    Without,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -61,7 +74,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ..Options::default()
     };
     if let Some(n) = args.generated {
-        return benchmark(n, &opts);
+        return benchmark(n, &opts, args.nuisance);
     }
     let path = args
         .recording
@@ -121,7 +134,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// The benchmark's generator is test code, left out of a default build.
 #[cfg(not(feature = "generator"))]
-fn benchmark(_n: u64, _opts: &Options) -> anyhow::Result<()> {
+fn benchmark(_n: u64, _opts: &Options, _nuisance: NuisanceMode) -> anyhow::Result<()> {
     anyhow::bail!(
         "--generated: this build has no recording generator; build with \
          `cargo build --release -p server --features generator`"
@@ -129,32 +142,119 @@ fn benchmark(_n: u64, _opts: &Options) -> anyhow::Result<()> {
 }
 
 /// Score the diagnosis over generated recordings: `n` seeds per experiment type
-/// and per number of concealed effects.
+/// and per case type (no effect, one, two, physics outside the vocabulary), on the
+/// replay model itself and with the truth's nuisance; prints a line per case, a
+/// summary per mode and the issue's four criteria.
 #[cfg(feature = "generator")]
-fn benchmark(n: u64, opts: &Options) -> anyhow::Result<()> {
-    let mut scores = Vec::new();
-    for kind in Kind::ALL {
-        for effects in 0..=2 {
-            for seed in 0..n {
-                let case = generator::generate(1000 + seed, kind, effects);
-                let t = Instant::now();
-                let out = diagnose(&case.recording, &RigParams::default(), opts, &|_, _| {})?;
-                let s = generator::score(&case, &out, t.elapsed().as_secs_f64());
-                println!(
-                    "{:<10} seed {:>4} truth {:?} found {:?} top1 {} params {:?} improvement {:.2} {:.2} s",
-                    kind.name(),
-                    s.seed,
-                    s.truth,
-                    s.found,
-                    s.top1,
-                    s.param_error.iter().map(|e| format!("{e:.2}")).collect::<Vec<_>>(),
-                    s.improvement,
-                    s.seconds
-                );
-                scores.push(s);
+fn benchmark(n: u64, opts: &Options, nuisance: NuisanceMode) -> anyhow::Result<()> {
+    use generator::{Spec, Summary};
+    let modes: &[bool] = match nuisance {
+        NuisanceMode::Both => &[false, true],
+        NuisanceMode::With => &[true],
+        NuisanceMode::Without => &[false],
+    };
+    let mut summaries: Vec<(bool, Summary)> = Vec::new();
+    for &with in modes {
+        println!("== {} nuisance", if with { "with" } else { "without" });
+        let mut scores = Vec::new();
+        for kind in Kind::ALL {
+            let mut specs: Vec<Spec> = (0..=2)
+                .map(|effects| Spec {
+                    effects,
+                    extra: false,
+                    nuisance: with,
+                })
+                .collect();
+            if kind.shows_extra() {
+                specs.push(Spec {
+                    effects: 0,
+                    extra: true,
+                    nuisance: with,
+                });
+            }
+            for spec in specs {
+                for seed in 0..n {
+                    let case = generator::generate_with(1000 + seed, kind, spec);
+                    let t = Instant::now();
+                    let out = diagnose(&case.recording, &RigParams::default(), opts, &|_, _| {})?;
+                    let s = generator::score(&case, &out, t.elapsed().as_secs_f64());
+                    let truth = if case.extras.is_empty() {
+                        format!("{:?}", s.truth)
+                    } else {
+                        format!(
+                            "[{}] (outside the vocabulary)",
+                            case.extras
+                                .iter()
+                                .map(|e| e.name())
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        )
+                    };
+                    println!(
+                        "{:<12} seed {:>4} truth {truth} -> {} {:?} right {} params {:?} improvement {:.2} {:.2} s",
+                        kind.name(),
+                        s.seed,
+                        s.verdict,
+                        s.found,
+                        s.top1,
+                        s.param_error.iter().map(|e| format!("{e:.2}")).collect::<Vec<_>>(),
+                        s.improvement,
+                        s.seconds
+                    );
+                    scores.push(s);
+                }
             }
         }
+        for kind in Kind::ALL {
+            let of: Vec<_> = scores.iter().filter(|s| s.kind == kind).cloned().collect();
+            let right = of
+                .iter()
+                .filter(|s| {
+                    if s.truth.len() == 2 {
+                        s.all_found
+                    } else {
+                        s.top1
+                    }
+                })
+                .count();
+            println!("{:<12} {right}/{} right", kind.name(), of.len());
+        }
+        let sum = generator::summarise(&scores);
+        println!("{sum:#?}");
+        summaries.push((with, sum));
     }
-    println!("{:#?}", generator::summarise(&scores));
+    println!(
+        "criterion                              floor  {}",
+        summaries
+            .iter()
+            .map(|(w, _)| if *w { "with nuisance" } else { "without" })
+            .collect::<Vec<_>>()
+            .join("  ")
+    );
+    type Criterion = (&'static str, f64, fn(&Summary) -> f64);
+    let rows: [Criterion; 4] = [
+        ("single effect named first", 0.90, |s| s.top1_single),
+        ("both effects of a pair found", 0.70, |s| s.both_found),
+        ("clean run: no_significant_mismatch", 0.95, |s| {
+            s.clean_correct
+        }),
+        ("outside the vocabulary: unexplained", 0.80, |s| {
+            s.extra_unexplained
+        }),
+    ];
+    for (name, floor, get) in rows {
+        let cells: Vec<String> = summaries
+            .iter()
+            .map(|(_, s)| {
+                let v = get(s);
+                format!(
+                    "{:>5.1} % {}",
+                    100.0 * v,
+                    if v >= floor { "ok  " } else { "FAIL" }
+                )
+            })
+            .collect();
+        println!("{name:<38} {:>3.0} %  {}", 100.0 * floor, cells.join("   "));
+    }
     Ok(())
 }

@@ -206,13 +206,19 @@ impl Data {
     }
 
     /// Standard deviation (m, rad) of one reading's error: the quantisation's
-    /// `q / sqrt(12)` and the white noise beyond it measured in the data, in
-    /// quadrature. This is the recording's own floor whether or not it declares its
+    /// `q / sqrt(12)` and, when it exceeds a count, the white noise measured in the
+    /// data, in quadrature. This is the recording's own floor whether or not it declares its
     /// quantisation.
     pub fn measurement_sigma(&self, s: Signal) -> f64 {
         let q = self.encoder_step(s);
         let white = super::noise::white_noise(self.signal(s));
-        ((q * q) / 12.0 + white * white).sqrt()
+        // A moving quantised signal's second differences are a count now and then:
+        // below a count the spread is its rounding, already counted.
+        if q > 0.0 && white <= q {
+            q / 12f64.sqrt()
+        } else {
+            ((q * q) / 12.0 + white * white).sqrt()
+        }
     }
 
     /// The encoder step of a signal: found in the data (the smallest gap between

@@ -21,7 +21,7 @@ fn concealed_effects_are_found_fitted_and_improve_held_out_error() {
         ..Options::default()
     };
     let mut scores = Vec::new();
-    for kind in Kind::ALL {
+    for kind in Kind::RIG {
         for n_effects in 0..=2 {
             for seed in 0..seeds {
                 let case = generate(7 + seed, kind, n_effects);
@@ -96,4 +96,74 @@ fn a_clean_run_with_large_reversals_has_no_significant_mismatch() {
         "{}",
         out.report.summary()
     );
+}
+
+/// RMS difference (m) of two recordings' cart positions.
+fn x_rms(a: &rt_loop::recording::Recording, b: &rt_loop::recording::Recording) -> f64 {
+    let n = a.len().min(b.len());
+    let ss: f64 = (0..n).map(|k| (a.x[k] - b.x[k]).powi(2)).sum();
+    (ss / n as f64).sqrt()
+}
+
+/// The truth with nuisance is not the replay model: the same case drifts from the
+/// model's run by more than an encoder count, yet by less than a concealed effect
+/// moves it (the nuisance is what a real rig adds, not an effect); the recording
+/// still reads back through the format as the declared experiment.
+#[test]
+fn the_nuisance_moves_the_truth_by_less_than_an_effect() {
+    use diagnosis::generator::{generate_with, Spec};
+    let spec = |effects, nuisance| Spec {
+        effects,
+        extra: false,
+        nuisance,
+    };
+    let step = RigParams::default().x_resolution_m;
+    for kind in [Kind::Gantry, Kind::CartOnly] {
+        let model = generate_with(3, kind, spec(0, false));
+        let real = generate_with(3, kind, spec(0, true));
+        assert_eq!(real.recording.meta, model.recording.meta, "{}", kind.name());
+        let nuisance = x_rms(&model.recording, &real.recording);
+        let effect = x_rms(
+            &model.recording,
+            &generate_with(3, kind, spec(1, false)).recording,
+        );
+        eprintln!(
+            "{}: nuisance {nuisance:.2e} m, one effect {effect:.2e} m",
+            kind.name()
+        );
+        assert!(nuisance > step, "{}: nuisance {nuisance}", kind.name());
+        assert!(
+            nuisance < 0.5 * effect,
+            "{}: {nuisance} vs {effect}",
+            kind.name()
+        );
+    }
+}
+
+/// The heavy axis's recording is what another lab hands over: 1 kHz, open loop with
+/// the force as recorded, only the mass and the viscous friction declared (its
+/// 1 um encoder is found in the data, its 3 kN drive is not clipped to the paper
+/// rig's 15 N), no angle.
+#[test]
+fn the_heavy_axis_recording_declares_only_mass_and_friction() {
+    use diagnosis::data::{Data, Quantisation};
+    use rt_loop::recording::ExperimentKind;
+    let case = generate(2, Kind::HeavyAxis, 1);
+    let rec = &case.recording;
+    assert_eq!(rec.meta.sample_rate_hz, 1000.0);
+    assert_eq!(rec.meta.experiment, ExperimentKind::OpenLoop);
+    assert!(rec.meta.controller.is_none() && rec.meta.input.is_none());
+    let model = rec.meta.model.as_ref().expect("model");
+    let mut keys: Vec<&str> = model.keys().map(|k| k.as_str()).collect();
+    keys.sort();
+    assert_eq!(keys, ["b", "cart_friction", "mc"]);
+    let u_max = rec.u.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    assert!(u_max > 100.0, "the axis's loop commands {u_max} N");
+    let data = Data::new(rec, &RigParams::default()).expect("data");
+    match data.quantisation[0] {
+        Quantisation::Found(q) => assert!((q - 1e-6).abs() < 1e-9, "step {q}"),
+        other => panic!("{other:?}"),
+    }
+    assert!(data.params.force_limit_n >= u_max);
+    assert_eq!(data.signals().len(), 1);
 }

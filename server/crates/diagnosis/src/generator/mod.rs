@@ -1,17 +1,24 @@
-//! Test generator: recordings made by the project's simulator with a concealed
-//! effect (or two, or none) of random magnitude, in each experiment type (gantry,
-//! inverted, cart only, free decay), quantised by the simulated encoders and DAC and
-//! written through the CSV format, so that the diagnosis sees only what a rig's
-//! recording would hold.
+//! Test generator: recordings with a concealed effect (or two, or none, or physics
+//! outside the vocabulary) of random magnitude, in each experiment type (gantry,
+//! inverted, cart only, free decay, open-loop forcing, another lab's heavy axis),
+//! quantised by the simulated encoders and DAC and written through the CSV format,
+//! so that the diagnosis sees only what a rig's recording would hold.
+//!
+//! Without nuisance a case is the project's own simulator, the very model the
+//! diagnosis replays; with it ([`truth`]) the truth differs from the declared model
+//! as a real rig does. The benchmark (`diagnose --generated N`) scores both.
+
+pub mod truth;
 
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rt_loop::effects::{Effects, NamedEffect};
 use rt_loop::params::FrictionLaw;
-use rt_loop::recording::Recording;
+use rt_loop::recording::{ExperimentKind, Recording, Sidecar};
 use rt_loop::reference::{Input, Reference};
 use rt_loop::sim::{simulate, Drive, Experiment};
 use rt_loop::{Configuration, RigParams};
+use truth::{Extra, Nuisance, Pid};
 
 /// The experiment types.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -23,15 +30,31 @@ pub enum Kind {
     /// Open-loop sinusoidal forcing with the rod removed (the paper's fig. 5
     /// identification experiment).
     CartForcing,
+    /// Another lab's axis: 95 kg, 1 kHz, a 1 um encoder, moved by its own PID
+    /// position loop; the recording declares only its mass and viscous friction,
+    /// and the force as recorded (an open-loop recording: the tool does not know
+    /// the controller).
+    HeavyAxis,
 }
 
 impl Kind {
-    pub const ALL: [Kind; 5] = [
+    /// The experiment types on the project's rig.
+    pub const RIG: [Kind; 5] = [
         Kind::Gantry,
         Kind::Inverted,
         Kind::CartOnly,
         Kind::FreeDecay,
         Kind::CartForcing,
+    ];
+
+    /// Every experiment type.
+    pub const ALL: [Kind; 6] = [
+        Kind::Gantry,
+        Kind::Inverted,
+        Kind::CartOnly,
+        Kind::FreeDecay,
+        Kind::CartForcing,
+        Kind::HeavyAxis,
     ];
 
     pub fn name(self) -> &'static str {
@@ -41,7 +64,14 @@ impl Kind {
             Kind::CartOnly => "cart_only",
             Kind::FreeDecay => "free_decay",
             Kind::CartForcing => "cart_forcing",
+            Kind::HeavyAxis => "heavy_axis",
         }
+    }
+
+    /// Whether physics outside the vocabulary can show in this experiment (the
+    /// cart must travel: a free decay holds it by its stiction).
+    pub fn shows_extra(self) -> bool {
+        self != Kind::FreeDecay
     }
 
     /// Effects this experiment can show (a free decay applies no force, so actuator
@@ -105,6 +135,17 @@ impl Kind {
                 "pendulum_tip_mass",
                 "pendulum_air_drag",
             ],
+            // The recorded force through the model: what acts on the force or the
+            // cart's motion.
+            Kind::HeavyAxis => &[
+                "actuator_delay",
+                "actuator_lag",
+                "force_gain_error",
+                "force_offset",
+                "cart_coulomb_friction",
+                "cart_mass_error",
+                "position_dependent_friction",
+            ],
         }
     }
 }
@@ -115,7 +156,7 @@ pub fn look_alike(kind: Kind, a: &str, b: &str) -> bool {
     let pair = |x: &str, y: &str| (a == x && b == y) || (a == y && b == x);
     match kind {
         Kind::FreeDecay => pair("angle_sensor_offset", "track_tilt"),
-        Kind::CartOnly | Kind::CartForcing => pair("force_offset", "track_tilt"),
+        Kind::CartOnly | Kind::CartForcing | Kind::HeavyAxis => pair("force_offset", "track_tilt"),
         _ => false,
     }
 }
@@ -126,7 +167,22 @@ pub struct Case {
     pub seed: u64,
     pub kind: Kind,
     pub effects: Vec<NamedEffect>,
+    /// Physics outside the vocabulary the truth has.
+    pub extras: Vec<Extra>,
+    /// Whether the truth had the nuisance.
+    pub nuisance: bool,
     pub recording: Recording,
+}
+
+/// What a case conceals.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Spec {
+    /// Effects of the vocabulary (0, 1 or 2).
+    pub effects: usize,
+    /// One physics outside the vocabulary instead of the effects.
+    pub extra: bool,
+    /// The truth differs from the declared model by nuisance.
+    pub nuisance: bool,
 }
 
 fn signed(rng: &mut StdRng, lo: f64, hi: f64) -> f64 {
@@ -146,13 +202,24 @@ pub fn random_effect(
     p: &RigParams,
     travel: (f64, f64),
 ) -> NamedEffect {
+    random_effect_scaled(rng, effect, p, travel, 1.0)
+}
+
+/// [`random_effect`] with forces scaled by `force` (an axis of another size).
+pub fn random_effect_scaled(
+    rng: &mut StdRng,
+    effect: &str,
+    p: &RigParams,
+    travel: (f64, f64),
+    force: f64,
+) -> NamedEffect {
     let e = |name: &str, v: f64| NamedEffect::new(effect, &[(name, v)]);
     match effect {
         "actuator_delay" => e("delay_s", rng.gen_range(0.003..0.015)),
         "actuator_lag" => e("tau_s", rng.gen_range(0.005..0.025)),
         "force_gain_error" => e("gain", 1.0 + signed(rng, 0.12, 0.3)),
-        "actuator_deadzone" => e("width_n", rng.gen_range(0.4..1.5)),
-        "force_offset" => e("offset_n", signed(rng, 0.4, 1.5)),
+        "actuator_deadzone" => e("width_n", force * rng.gen_range(0.4..1.5)),
+        "force_offset" => e("offset_n", force * signed(rng, 0.4, 1.5)),
         "track_tilt" => e("angle_rad", signed(rng, 0.01, 0.05)),
         "cable_compliance" => NamedEffect::new(
             effect,
@@ -162,7 +229,7 @@ pub fn random_effect(
             ],
         ),
         "angle_sensor_offset" => e("offset_rad", signed(rng, 0.01, 0.05)),
-        "cart_coulomb_friction" => e("coulomb_n", rng.gen_range(0.6..2.5)),
+        "cart_coulomb_friction" => e("coulomb_n", force * rng.gen_range(0.6..2.5)),
         "cart_mass_error" => e("mass_kg", p.mc() * (1.0 + signed(rng, 0.15, 0.4))),
         "pendulum_tip_mass" => e("mass_kg", rng.gen_range(0.02..0.08)),
         "position_dependent_friction" => {
@@ -175,7 +242,7 @@ pub fn random_effect(
                         rng.gen_range(lo + 0.25 * (hi - lo)..hi - 0.25 * (hi - lo)),
                     ),
                     ("width_m", rng.gen_range(0.015..0.04)),
-                    ("force_n", rng.gen_range(1.5..3.5)),
+                    ("force_n", force * rng.gen_range(1.5..3.5)),
                 ],
             )
         }
@@ -269,6 +336,18 @@ fn experiment(
             });
             (exp, None)
         }
+        // Driven by its own loop (see [`heavy_pid`]), recorded as open loop.
+        Kind::HeavyAxis => {
+            let exp = Experiment::new(
+                heavy_axis(),
+                Configuration::CartOnly,
+                Drive::OpenLoop(Input::Zero),
+                10.0,
+                0.0,
+                0.0,
+            );
+            (exp, serde_json::from_str(HEAVY_MODEL).ok())
+        }
         Kind::FreeDecay => {
             let mut exp = Experiment::state_feedback(
                 p,
@@ -284,19 +363,114 @@ fn experiment(
     }
 }
 
-/// Generate case `seed` of `kind` concealing `n_effects` (0, 1 or 2) effects.
+/// Generate case `seed` of `kind` concealing `n_effects` (0, 1 or 2) effects, on
+/// the replay model itself (no nuisance).
 pub fn generate(seed: u64, kind: Kind, n_effects: usize) -> Case {
+    generate_with(
+        seed,
+        kind,
+        Spec {
+            effects: n_effects,
+            extra: false,
+            nuisance: false,
+        },
+    )
+}
+
+/// The heavy axis as it is (before nuisance): 95 kg, viscous friction 250 N s/m,
+/// a 1 um encoder, 1 kHz, a 3 kN drive, 1.2 m of travel.
+pub fn heavy_axis() -> RigParams {
+    RigParams {
+        mc: Some(95.0),
+        cart_friction: FrictionLaw::Linear,
+        b: 250.0,
+        x_resolution_m: 1e-6,
+        sample_rate_hz: 1000.0,
+        force_limit_n: 3000.0,
+        dac_bits: 0,
+        dac_range_v: 3000.0 / RigParams::default().force_per_volt(),
+        track_half_length_m: 0.6,
+        ..RigParams::default()
+    }
+    .without_rod()
+}
+
+/// What the heavy axis's recording declares: its mass and viscous friction only.
+const HEAVY_MODEL: &str = r#"{"mc": 95.0, "cart_friction": "linear", "b": 250.0}"#;
+
+/// Forces on the heavy axis are this many times the paper rig's (its Coulomb
+/// friction is about 20 N where the paper's is 1.8 N).
+const HEAVY_FORCE_SCALE: f64 = 12.0;
+
+/// The heavy axis's position loop: about 25 rad/s bandwidth on 95 kg, a sine of
+/// 0.1-0.25 m.
+fn heavy_pid(rng: &mut StdRng) -> Pid {
+    let w: f64 = rng.gen_range(20.0..30.0);
+    let m = 95.0;
+    Pid {
+        kp: m * w * w,
+        ki: m * w * w * w / 8.0,
+        kd: 2.0 * 0.8 * m * w,
+        tau_d_s: 0.003,
+        reference: Reference::Sine {
+            amplitude: rng.gen_range(0.1..0.25),
+            period: rng.gen_range(2.0..4.0),
+        },
+    }
+}
+
+/// A physics outside the vocabulary, large enough to matter (as the edge set's
+/// cogging run, which leaves millimetres unexplained): a cogging force of 0.4-1 N
+/// (paper rig) with a 4-12 mm pitch, or a return spring pulling 0.6-1.5 N at the
+/// ends of the travel.
+fn random_extra(rng: &mut StdRng, force: f64, travel: (f64, f64)) -> Extra {
+    if rng.gen_bool(0.6) {
+        Extra::Cogging {
+            amplitude_n: force * rng.gen_range(0.4..1.0),
+            pitch_m: rng.gen_range(0.004..0.012) * if force > 1.0 { 3.0 } else { 1.0 },
+            phase_rad: rng.gen_range(0.0..std::f64::consts::TAU),
+        }
+    } else {
+        let span = (travel.1 - travel.0).max(0.01);
+        Extra::ReturnSpring {
+            stiffness_n_per_m: force * rng.gen_range(1.2..3.0) / span,
+            center_m: 0.5 * (travel.0 + travel.1) + rng.gen_range(-0.2..0.2) * span,
+        }
+    }
+}
+
+/// Generate a case: `seed` and `kind` fix the experiment and the effects as
+/// [`generate`] does, so that the same case with and without nuisance, or clean
+/// and with an extra physics, differ by that alone.
+pub fn generate_with(seed: u64, kind: Kind, spec: Spec) -> Case {
+    let n_effects = if spec.extra { 0 } else { spec.effects.min(2) };
     let mut rng = StdRng::seed_from_u64(seed ^ ((kind as u64) << 40) ^ ((n_effects as u64) << 48));
+    // The nuisance and the extra physics draw from their own stream.
+    let mut other = StdRng::seed_from_u64(seed ^ ((kind as u64) << 40) ^ 0x6e75_6973_616e_6365);
+    let heavy = kind == Kind::HeavyAxis;
     let (mut exp, model) = experiment(&mut rng, kind);
+    let pid = heavy.then(|| heavy_pid(&mut rng));
     // The cart's travel in the nominal run, for a rough spot it will cross.
     let travel = {
-        let r = simulate(&exp).recording;
+        let r = if heavy {
+            truth::run(
+                &exp,
+                &exp.params,
+                &Nuisance::NONE,
+                &[],
+                pid.clone(),
+                &mut other,
+            )
+        } else {
+            simulate(&exp).recording
+        };
         r.x.iter()
             .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)))
     };
+    let force = if heavy { HEAVY_FORCE_SCALE } else { 1.0 };
     let pool = kind.effects();
     let mut chosen: Vec<NamedEffect> = Vec::new();
-    while chosen.len() < n_effects.min(2) {
+    while chosen.len() < n_effects {
         let name = pool[rng.gen_range(0..pool.len())];
         if chosen
             .iter()
@@ -304,12 +478,51 @@ pub fn generate(seed: u64, kind: Kind, n_effects: usize) -> Case {
         {
             continue;
         }
-        chosen.push(random_effect(&mut rng, name, &exp.params, travel));
+        chosen.push(random_effect_scaled(
+            &mut rng,
+            name,
+            &exp.params,
+            travel,
+            force,
+        ));
     }
     exp.effects = Effects::from_named(&chosen).unwrap_or_default();
+    let extras: Vec<Extra> = if spec.extra && kind.shows_extra() {
+        vec![random_extra(&mut other, force, travel)]
+    } else {
+        Vec::new()
+    };
+    let nuisance = if spec.nuisance {
+        Nuisance::TYPICAL
+    } else {
+        Nuisance::NONE
+    };
     // With an offset the encoder reads theta0 + offset at rest: the sidecar's initial
     // state is what the recording shows, so the true start is the same rod angle.
-    let mut rec = simulate(&exp).recording;
+    let mut rec = if nuisance.is_none() && extras.is_empty() && pid.is_none() {
+        simulate(&exp).recording
+    } else {
+        let params = if nuisance.parameters {
+            truth::perturb(&exp.params, &mut other)
+        } else {
+            exp.params.clone()
+        };
+        truth::run(&exp, &params, &nuisance, &extras, pid, &mut other)
+    };
+    if heavy {
+        // The tool sees a recorded force and no controller.
+        rec.meta = Sidecar {
+            experiment: ExperimentKind::OpenLoop,
+            configuration: Configuration::CartOnly,
+            sample_rate_hz: exp.params.sample_rate_hz,
+            controller: None,
+            reference: None,
+            input: None,
+            model: None,
+            extra: serde_json::Map::new(),
+        };
+        rec.r = None;
+    }
     rec.meta.model = model;
     // Only the recording goes to the diagnosis: drop what the simulator knows.
     rec.meta.extra.remove("simulated_effects");
@@ -325,6 +538,8 @@ pub fn generate(seed: u64, kind: Kind, n_effects: usize) -> Case {
         seed,
         kind,
         effects: chosen,
+        extras,
+        nuisance: spec.nuisance,
         recording,
     }
 }
@@ -343,6 +558,10 @@ pub struct CaseScore {
     pub top1: bool,
     /// Every concealed effect named (for two effects).
     pub all_found: bool,
+    /// The truth had physics outside the vocabulary.
+    pub extra: bool,
+    /// The verdict, as the report's JSON spells it.
+    pub verdict: String,
     /// Relative error of each concealed effect's first parameter, when named:
     /// |fitted - true| / |true - neutral|.
     pub param_error: Vec<f64>,
@@ -372,7 +591,14 @@ pub fn score(case: &Case, outcome: &super::Outcome, seconds: f64) -> CaseScore {
                     && d.alternatives.iter().any(|a| a.effect == name))
         })
     };
+    let verdict = serde_json::to_value(rep.verdict)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default();
+    let extra = !case.extras.is_empty();
     let top1 = match case.effects.first() {
+        // Physics outside the vocabulary is right when called unexplained.
+        None if extra => rep.verdict == super::report::Verdict::Unexplained,
         None => rep.verdict == super::report::Verdict::NoSignificantMismatch,
         Some(e) => rep.diagnosis.first().is_some_and(|d| {
             d.effect == e.effect
@@ -433,6 +659,8 @@ pub fn score(case: &Case, outcome: &super::Outcome, seconds: f64) -> CaseScore {
         found,
         top1,
         all_found,
+        extra,
+        verdict,
         param_error,
         improvement: if before > 0.0 {
             1.0 - after / before
@@ -453,6 +681,9 @@ pub struct Summary {
     pub both_found: f64,
     /// Fraction of no-effect cases reported as `no_significant_mismatch`.
     pub clean_correct: f64,
+    /// Fraction of cases with physics outside the vocabulary reported as
+    /// `unexplained`.
+    pub extra_unexplained: f64,
     /// Median relative parameter error of the named concealed effects.
     pub median_param_error: f64,
     /// Fraction of named concealed effects whose parameter is within 25 %.
@@ -490,9 +721,10 @@ pub fn summarise(scores: &[CaseScore]) -> Summary {
         .collect();
     let clean: Vec<bool> = scores
         .iter()
-        .filter(|s| s.truth.is_empty())
+        .filter(|s| s.truth.is_empty() && !s.extra)
         .map(|s| s.top1)
         .collect();
+    let extra: Vec<bool> = scores.iter().filter(|s| s.extra).map(|s| s.top1).collect();
     let perr: Vec<f64> = scores.iter().flat_map(|s| s.param_error.clone()).collect();
     let within: Vec<bool> = perr.iter().map(|e| *e <= 0.25).collect();
     Summary {
@@ -500,6 +732,7 @@ pub fn summarise(scores: &[CaseScore]) -> Summary {
         top1_single: frac(single),
         both_found: frac(both),
         clean_correct: frac(clean),
+        extra_unexplained: frac(extra),
         median_param_error: median(perr),
         params_within_25: frac(within),
         median_improvement: median(
