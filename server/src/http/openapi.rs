@@ -37,7 +37,7 @@ use utoipa::{Modify, OpenApi};
         crate::http::jobs::cancel,
         crate::http::jobs::recording_csv,
         crate::http::jobs::recording_json,
-        crate::diagnosis::api::diagnose_job,
+        crate::http::diagnosis::diagnose_job,
         crate::http::grading::create,
         crate::http::grading::list,
         crate::http::grading::get_one,
