@@ -58,7 +58,8 @@ fn gantry_pole_placement_reproduces_the_paper() {
         d.k, d.eigenvalues, d.residual
     );
     assert_eq!(d.rank, 5);
-    assert_gain_within(&d.k, &[134.67, 45.15, -55.60, 4.09, -146.18], 0.005);
+    // README: within 0.36 % of the paper's K.
+    assert_gain_within(&d.k, &[134.67, 45.15, -55.60, 4.09, -146.18], 0.004);
     // The closed loop has the requested eigenvalues.
     for p in &poles {
         let nearest = d
@@ -80,7 +81,24 @@ fn inverted_lqr_reproduces_the_paper() {
     );
     assert_eq!(d.rank, 5);
     assert_gain_within(&d.k, &[-67.25, -38.33, 95.73, 13.07, 60.94], 0.005);
-    assert!(d.residual.unwrap() < 1e-10);
+    // README: K = [-67.25, -38.32, 95.71, 13.06, 60.94] to its printed digits, the
+    // eigenvalues -11.71 +- 8.27i, -1.77 +- 1.92i, -2.13 to 0.01, and a residual
+    // of 2.6e-15 (rounding: held below 1e-13).
+    assert_gain_within(&d.k, &[-67.25, -38.32, 95.71, 13.06, 60.94], 5e-4);
+    for w in [
+        c(-11.71, 8.27),
+        c(-11.71, -8.27),
+        c(-1.77, 1.92),
+        c(-1.77, -1.92),
+        c(-2.13, 0.0),
+    ] {
+        assert!(
+            d.eigenvalues.iter().any(|e| (e - w).norm() < 0.01),
+            "eigenvalue {w} not within 0.01 in {:?}",
+            d.eigenvalues
+        );
+    }
+    assert!(d.residual.unwrap() < 1e-13, "residual {:?}", d.residual);
     // {-11.7 +- 8.3i, -1.8 +- 1.9i, -2.1} to two significant digits.
     let paper = [
         c(-11.7, 8.3),
