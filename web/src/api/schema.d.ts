@@ -389,10 +389,10 @@ export interface paths {
             cookie?: never;
         };
         /** `GET /api/rigs/{name}/slots` */
-        get: operations["rigs_slots_list"];
+        get: operations["slots_list"];
         put?: never;
         /** `POST /api/rigs/{name}/slots` */
-        post: operations["rigs_slots_create"];
+        post: operations["slots_create"];
         delete?: never;
         options?: never;
         head?: never;
@@ -1417,7 +1417,7 @@ export interface operations {
             };
         };
     };
-    rigs_slots_list: {
+    slots_list: {
         parameters: {
             query?: never;
             header?: never;
@@ -1438,7 +1438,7 @@ export interface operations {
             };
         };
     };
-    rigs_slots_create: {
+    slots_create: {
         parameters: {
             query?: never;
             header?: never;
