@@ -84,6 +84,13 @@ pub const SIGNIFICANCE: f64 = 4.0;
 /// replay scores about 1-2.5 of them).
 pub const EXPLAINABLE: f64 = 1.2;
 
+/// Share of an effect's error a fitted correction may leave and still explain it: a
+/// fit whose parameters are within a quarter of the truth leaves up to a quarter of
+/// the effect's error. A remainder above both this and the significance is a
+/// mismatch the vocabulary does not hold (a cogging force that Coulomb friction
+/// only halves).
+pub const FIT_RESOLUTION: f64 = 0.25;
+
 /// Signals over the whole run, for the figure.
 #[derive(Debug, Clone)]
 pub struct Traces {
@@ -147,12 +154,17 @@ pub fn diagnose(
     let beyond_noise =
         select::combined_score(&sel.nominal.held, &verdict_floors) > opts.significance;
     let significant = beyond_noise || explains;
-    // Explained only when the corrected model is down near the floor: a remainder
-    // above the significance the nominal model is held to is a mismatch the
-    // vocabulary leaves, whatever share a candidate removed.
+    // Explained only when the corrected model is down near the floor, or leaves no
+    // more than a fit's own resolution of the error: a larger remainder is a
+    // mismatch the vocabulary leaves, whatever share a candidate removed.
     let verdict = match sel.steps.last() {
         _ if !significant => Verdict::NoSignificantMismatch,
-        Some(s) if s.model.score <= opts.significance => Verdict::Explained,
+        Some(s)
+            if s.model.score <= opts.significance
+                || s.model.score <= FIT_RESOLUTION * sel.nominal.score =>
+        {
+            Verdict::Explained
+        }
         _ => Verdict::Unexplained,
     };
     if verdict == Verdict::Unexplained {

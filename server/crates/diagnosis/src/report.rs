@@ -114,7 +114,8 @@ impl Report {
             ),
             Verdict::Unexplained => s.push_str(
                 "Verdict: unexplained: the recording departs from the declared model beyond its \
-                 noise, and no effect of the vocabulary accounts for it.\n",
+                 noise, and no effect of the vocabulary accounts for it (the findings below, if \
+                 any, account for part of it).\n",
             ),
         }
         for (i, f) in self.diagnosis.iter().enumerate() {

@@ -1,0 +1,147 @@
+//! The edge set (tests/data/edge, its README): fifteen recordings of an independent
+//! simulator near the limit of detection, scored by the README's rule, the rule
+//! `score_diagnosis.py` applies to `diagnose --json` reports.
+
+use diagnosis::report::{Report, Verdict};
+use diagnosis::{diagnose, Options};
+use rt_loop::recording::Recording;
+use rt_loop::RigParams;
+use serde_json::Value;
+use std::path::PathBuf;
+
+/// The recordings of the set.
+const CASES: [&str; 15] = [
+    "gantry_delay_e01",
+    "inverted_delay_e02",
+    "gantry_lag_e03",
+    "inverted_lag_e04",
+    "inverted_deadzone_e05",
+    "gantry_deadzone_e06",
+    "gantry_delay_gain_e07",
+    "inverted_lag_offset_e08",
+    "cart_bump_e09",
+    "gantry_cable_e10",
+    "inverted_mass_e11",
+    "inverted_sine_null_e12",
+    "free_decay_tip_drag_e13",
+    "cart_gain_coulomb_e14",
+    "gantry_cogging_e15",
+];
+
+/// Cases right today. The goal (issue 15) is 13; this guards what is reached so far
+/// against regressions and is raised as the diagnosis improves.
+const AT_LEAST: usize = 5;
+
+fn dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../tests/data/edge")
+}
+
+fn read(name: &str) -> (Recording, Value, Value) {
+    let side = std::fs::read_to_string(dir().join(format!("{name}.json"))).expect("sidecar");
+    let gz = std::fs::File::open(dir().join(format!("{name}.csv.gz"))).expect("recording");
+    let rec = Recording::from_reader(&side, flate2::read::GzDecoder::new(gz), name)
+        .expect("recording parses");
+    let key = std::fs::read_to_string(dir().join(format!("{name}.answer.json"))).expect("key");
+    let key: Value = serde_json::from_str(&key).expect("key json");
+    let side: Value = serde_json::from_str(&side).expect("sidecar json");
+    (rec, key, side)
+}
+
+/// The README's rule: `Ok` or why not.
+fn score(report: &Report, key: &Value, side: &Value) -> Result<(), String> {
+    let verdict = serde_json::to_value(report.verdict).unwrap_or(Value::Null);
+    let want = key["effects"].as_array().cloned().unwrap_or_default();
+    if key["verdict"] == "unexplained" || want.is_empty() {
+        return if verdict == key["verdict"] {
+            Ok(())
+        } else {
+            Err(format!("verdict {verdict}, wanted {}", key["verdict"]))
+        };
+    }
+    if report.verdict != Verdict::Explained {
+        return Err(format!("verdict {verdict}, wanted explained"));
+    }
+    // The findings in the first places, with the look-alikes each names.
+    let mut top: Vec<(String, std::collections::BTreeMap<String, f64>)> = Vec::new();
+    for f in report.diagnosis.iter().take(want.len()) {
+        top.push((f.effect.clone(), f.parameters.clone()));
+        for a in &f.alternatives {
+            top.push((a.effect.clone(), a.parameters.clone()));
+        }
+    }
+    for e in &want {
+        let mut options = vec![e.clone()];
+        options.extend(e["alternatives"].as_array().cloned().unwrap_or_default());
+        let found = options.iter().find_map(|o| {
+            top.iter()
+                .find(|(name, _)| o["effect"] == name.as_str())
+                .map(|(_, p)| (o, p))
+        });
+        let Some((o, got)) = found else {
+            return Err(format!("{} not named", e["effect"]));
+        };
+        for (p, v) in o["parameters"].as_object().into_iter().flatten() {
+            let v = v.as_f64().unwrap_or(0.0);
+            if p == "damping_ns_per_m" || v == 0.0 {
+                continue;
+            }
+            match got.get(p) {
+                Some(g) if (g - v).abs() <= 0.25 * v.abs() => {}
+                g => return Err(format!("{}.{p} = {g:?}, wanted {v}", o["effect"])),
+            }
+        }
+    }
+    let sig = if side["experiment"] == "free_decay" {
+        "theta"
+    } else {
+        "x"
+    };
+    match (report.fit.before.get(sig), report.fit.after.get(sig)) {
+        (Some(b), Some(a)) if *b > 0.0 && *a <= 0.5 * b => Ok(()),
+        (b, a) => Err(format!("held-out {sig} {b:?} -> {a:?}, not halved")),
+    }
+}
+
+#[test]
+fn edge_set_is_diagnosed_by_the_readme_rule() {
+    let mut right = Vec::new();
+    let mut wrong = Vec::new();
+    for name in CASES {
+        let (rec, key, side) = read(name);
+        let out = diagnose(&rec, &RigParams::default(), &Options::default(), &|_, _| {})
+            .expect("diagnosis");
+        if name == "gantry_cogging_e15" {
+            cogging_is_unexplained_with_what_is_left(&out.report);
+        }
+        match score(&out.report, &key, &side) {
+            Ok(()) => right.push(name),
+            Err(why) => wrong.push(format!("{name}: {why}")),
+        }
+    }
+    eprintln!(
+        "edge set: {}/{} right\nwrong:\n  {}",
+        right.len(),
+        CASES.len(),
+        wrong.join("\n  ")
+    );
+    assert!(
+        right.len() >= AT_LEAST,
+        "{}/{} right (at least {AT_LEAST} expected); wrong:\n  {}",
+        right.len(),
+        CASES.len(),
+        wrong.join("\n  ")
+    );
+}
+
+/// The cogging run's physics is outside the vocabulary: `unexplained`, with how much
+/// is left, well above the floor, and where.
+fn cogging_is_unexplained_with_what_is_left(r: &Report) {
+    assert_eq!(r.verdict, Verdict::Unexplained, "{}", r.summary());
+    let left = r
+        .remaining
+        .as_ref()
+        .expect("an unexplained report says what is left");
+    assert!(left.floors > diagnosis::SIGNIFICANCE, "{left:?}");
+    assert!(left.removed < 0.9, "{left:?}");
+    assert!(!left.windows.is_empty(), "{left:?}");
+}
