@@ -102,7 +102,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         print!("{}", out.report.summary());
         // What the recording showed the declared model to get wrong about itself
         // (another axis's encoder, force or travel), and what was used instead.
-        if let Ok(d) = crate::diagnosis::data::Data::new(&rec, &base) {
+        if let Ok(d) = diagnosis::data::Data::new(&rec, &base) {
             for a in &d.adjustments {
                 println!("Input: {a}.");
             }
