@@ -4,5 +4,6 @@
 mod edge;
 mod generator;
 mod identify;
+mod input;
 mod other_rig;
 mod recordings;
