@@ -124,9 +124,9 @@ fn truth_score(case: &diagnosis::generator::Case) {
 /// one): every horizon of the ladder with its floor's parts, the declared model's
 /// and (with an answer) the true model's held-out score on it.
 fn file(path: &str) {
-    use server::diagnosis::data::Data;
-    use server::diagnosis::replay::{predict, Model};
-    use server::diagnosis::Setup;
+    use diagnosis::data::Data;
+    use diagnosis::replay::{predict, Model};
+    use diagnosis::Setup;
     let rec = match rt_loop::recording::Recording::read(std::path::Path::new(path)) {
         Ok(r) => r,
         Err(e) => return eprintln!("{e}"),
@@ -141,19 +141,17 @@ fn file(path: &str) {
             .and_then(|v| serde_json::from_value(v["effects"].clone()).ok())
             .unwrap_or_default();
     let setup = Setup::new(&data, &opts());
-    let nominal = server::diagnosis::nominal_model(&data);
+    let nominal = diagnosis::nominal_model(&data);
     let true_model = Model {
         params: data.params.clone(),
         effects: rt_loop::effects::Effects::from_named(&truth).unwrap_or_default(),
     };
     println!("truth {truth:?}");
-    let (hs, split) = server::diagnosis::horizons::ladder(&data, opts().train_fraction);
+    let (hs, split) = diagnosis::horizons::ladder(&data, opts().train_fraction);
     let stride = (split / opts().points_per_signal.max(1)).max(1);
     let held = split..data.len();
     for &hn in &hs {
-        let h = &server::diagnosis::horizons::Horizon::new(
-            &data, &nominal, hn, split, stride, setup.opts,
-        );
+        let h = &diagnosis::horizons::Horizon::new(&data, &nominal, hn, split, stride, setup.opts);
         let score = |m: &Model| {
             let p = predict(&data, m, h.method, held.clone(), setup.opts);
             let e = h.rms_per_signal(&data, &p, held.clone());

@@ -62,6 +62,52 @@ pub struct Data {
     pub adjustments: Vec<String>,
 }
 
+/// Relative tolerance (one bound) of each declared parameter, for the noise floor
+/// of a replay and for the benchmark's truth (drawn uniformly within it):
+/// masses and lengths are weighed and measured, the friction coefficients and the
+/// rod's inertia come from fits of the paper's identification experiments
+/// (section III: the free decay and the sinusoidal forcing), which hold them to a
+/// few per cent.
+pub const TOLERANCES: Tolerances = Tolerances {
+    mass: 0.02,
+    length: 0.01,
+    inertia: 0.04,
+    friction: 0.08,
+};
+
+/// See [`TOLERANCES`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tolerances {
+    pub mass: f64,
+    pub length: f64,
+    pub inertia: f64,
+    pub friction: f64,
+}
+
+/// The declared parameters with each identified one moved by the relative amount
+/// `by(tolerance)` (a draw within +-tolerance for the benchmark's truth; +-tolerance
+/// itself for a noise floor's probe of the parameters).
+pub fn moved_within_tolerance(p: &RigParams, mut by: impl FnMut(f64) -> f64) -> RigParams {
+    let t = TOLERANCES;
+    let mut f = |v: f64, tol: f64| v * (1.0 + by(tol));
+    let mut q = p.clone();
+    q.mc = Some(f(p.mc(), t.mass));
+    q.mp = f(p.mp, t.mass);
+    q.l = f(p.l, t.length);
+    q.ip = f(p.ip, t.inertia);
+    q.b = f(p.b, t.friction);
+    for fr in [&mut q.cart_friction_pos, &mut q.cart_friction_neg] {
+        fr.coulomb = f(fr.coulomb, t.friction);
+        fr.breakaway = f(fr.breakaway, t.friction);
+        fr.viscous = f(fr.viscous, t.friction);
+    }
+    let pf = &mut q.pendulum_friction_params;
+    pf.coulomb = f(pf.coulomb, t.friction);
+    pf.viscous = f(pf.viscous, t.friction);
+    q.k = f(p.k, t.friction);
+    q
+}
+
 /// Sample rates (Hz) a recording may have.
 pub const SAMPLE_RATE_RANGE_HZ: std::ops::RangeInclusive<f64> = 50.0..=10_000.0;
 

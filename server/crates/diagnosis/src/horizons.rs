@@ -284,8 +284,8 @@ impl Horizon {
                 }
             }
             let r = project(seg, r);
-            for si in 0..signals.len() {
-                ss[si] += r.rows(si * m, m).norm_squared();
+            for (si, acc) in ss.iter_mut().enumerate().take(signals.len()) {
+                *acc += r.rows(si * m, m).norm_squared();
             }
             cnt += m;
         }

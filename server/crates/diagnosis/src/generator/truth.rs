@@ -4,7 +4,7 @@
 //! the truth differs from it by nuisance a real rig has and no effect explains:
 //!
 //! - parameters off within the tolerances of their identification
-//!   ([`TOLERANCES`]);
+//!   ([`crate::data::TOLERANCES`], the declared model's own, in `data`);
 //! - a finer integrator ([`Nuisance::substeps`] RK4 substeps per period);
 //! - sensor noise: white noise before the encoders' rounding, so that a reading
 //!   near a count's edge flickers;
@@ -31,31 +31,10 @@ use rt_loop::sim::{Drive, Experiment};
 use rt_loop::{Configuration, RigParams};
 use serde::Serialize;
 
-/// Relative tolerance (one bound, uniform within it) of each identified parameter:
-/// masses and lengths are weighed and measured, the friction coefficients and the
-/// rod's inertia come from fits of the paper's identification experiments
-/// (section III: the free decay and the sinusoidal forcing), which hold them to a
-/// few per cent.
-pub const TOLERANCES: Tolerances = Tolerances {
-    mass: 0.02,
-    length: 0.01,
-    inertia: 0.04,
-    friction: 0.08,
-};
-
-/// See [`TOLERANCES`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Tolerances {
-    pub mass: f64,
-    pub length: f64,
-    pub inertia: f64,
-    pub friction: f64,
-}
-
 /// How the truth differs from the replay model beside its effects.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Nuisance {
-    /// Parameters drawn within [`TOLERANCES`].
+    /// Parameters drawn within [`crate::data::TOLERANCES`].
     pub parameters: bool,
     /// RK4 substeps per control period.
     pub substeps: u32,
@@ -158,26 +137,9 @@ pub fn gauss(rng: &mut StdRng) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
 }
 
-/// The declared parameters moved within [`TOLERANCES`].
+/// The declared parameters moved within [`crate::data::TOLERANCES`], uniformly.
 pub fn perturb(p: &RigParams, rng: &mut StdRng) -> RigParams {
-    let t = TOLERANCES;
-    let mut f = |v: f64, tol: f64| v * (1.0 + rng.gen_range(-tol..tol));
-    let mut q = p.clone();
-    q.mc = Some(f(p.mc(), t.mass));
-    q.mp = f(p.mp, t.mass);
-    q.l = f(p.l, t.length);
-    q.ip = f(p.ip, t.inertia);
-    q.b = f(p.b, t.friction);
-    for fr in [&mut q.cart_friction_pos, &mut q.cart_friction_neg] {
-        fr.coulomb = f(fr.coulomb, t.friction);
-        fr.breakaway = f(fr.breakaway, t.friction);
-        fr.viscous = f(fr.viscous, t.friction);
-    }
-    let pf = &mut q.pendulum_friction_params;
-    pf.coulomb = f(pf.coulomb, t.friction);
-    pf.viscous = f(pf.viscous, t.friction);
-    q.k = f(p.k, t.friction);
-    q
+    crate::data::moved_within_tolerance(p, |tol| rng.gen_range(-tol..tol))
 }
 
 /// The eq. 21 velocity estimate by the trapezoidal rule over `T = 15 ms`.
