@@ -5,10 +5,10 @@
 //! benchmark; only in a build with the `generator` feature:
 //! `cargo run --release -p server --features generator -- diagnose --generated 5`).
 
-#[cfg(feature = "generator")]
-use crate::diagnosis::generator::{self, Kind};
-use crate::diagnosis::{diagnose, plot, Options};
 use anyhow::Context;
+#[cfg(feature = "generator")]
+use diagnosis::generator::{self, Kind};
+use diagnosis::{diagnose, plot, Options};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rt_loop::recording::Recording;
 use rt_loop::RigParams;
@@ -102,7 +102,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         print!("{}", out.report.summary());
         // What the recording showed the declared model to get wrong about itself
         // (another axis's encoder, force or travel), and what was used instead.
-        if let Ok(d) = crate::diagnosis::data::Data::new(&rec, &base) {
+        if let Ok(d) = diagnosis::data::Data::new(&rec, &base) {
             for a in &d.adjustments {
                 println!("Input: {a}.");
             }
