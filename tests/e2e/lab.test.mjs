@@ -51,7 +51,9 @@ before(async () => {
     viewport: { width: 1280, height: 900 },
     acceptDownloads: true,
   });
-  context.setDefaultTimeout(20000);
+  // Every wait is on the page's state; the timeout only says how long a loaded
+  // machine may take before that state is called missing.
+  context.setDefaultTimeout(60000);
   const origin = new URL(BASE).origin;
   context.on("request", (r) => {
     const u = r.url();
