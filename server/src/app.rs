@@ -7,6 +7,7 @@ use axum::response::{Html, IntoResponse};
 use axum::routing::{any, get, post};
 use axum::Router;
 use std::path::Path;
+use tower_http::compression::CompressionLayer;
 use tower_http::services::{ServeDir, ServeFile};
 
 /// The whole application.
@@ -17,7 +18,15 @@ pub fn router(state: AppState) -> Router {
         .route("/api/openapi.json", get(openapi::document))
         .route("/api/{*rest}", any(api_not_found))
         .fallback_service(web(&web_dir))
+        .layer(compression())
         .with_state(state)
+}
+
+/// Responses compressed as the client accepts (`Accept-Encoding`: zstd or gzip):
+/// recordings and JSON lists shrink 5-20x. Bodies under 32 bytes, images and
+/// WebSocket upgrades pass as they are (tower-http's default predicate).
+fn compression() -> CompressionLayer {
+    CompressionLayer::new().zstd(true).gzip(true)
 }
 
 /// The routes of this module's API (docs/api.md).
@@ -30,7 +39,10 @@ fn api_routes() -> Router<AppState> {
         .route("/api/users", post(users::create).get(users::list))
         .route("/api/courses", post(courses::create).get(courses::list))
         .route("/api/courses/{id}", get(courses::get))
-        .route("/api/courses/{id}/members", post(courses::add_member))
+        .route(
+            "/api/courses/{id}/members",
+            post(courses::add_member).get(courses::members),
+        )
         .route("/api/courses/{id}/roster", post(courses::import_roster))
         .route("/api/rigs", get(rigs::list))
         .route("/api/rigs/{name}", axum::routing::patch(rigs::patch))

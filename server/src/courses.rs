@@ -4,9 +4,10 @@
 use crate::auth::{CurrentUser, Role};
 use crate::db;
 use crate::error::{parse_json, ApiError, ApiResult};
+use crate::page::Page;
 use crate::state::AppState;
 use crate::users::{create_user, user_id_by_name, validate_name, validate_password, User};
-use axum::extract::{Path, State};
+use axum::extract::{Path, Query, State};
 use axum::http::StatusCode;
 use axum::Json;
 use serde::{Deserialize, Serialize};
@@ -76,14 +77,11 @@ async fn managed_course(db: &SqlitePool, user: &CurrentUser, id: i64) -> ApiResu
 
 /// True if `instructor` teaches a course that `student` is in.
 pub async fn teaches(db: &SqlitePool, instructor: i64, student: i64) -> ApiResult<bool> {
-    let n: i64 = sqlx::query_scalar(
-        "SELECT COUNT(*) FROM course_members m JOIN courses c ON c.id = m.course_id
-         WHERE c.instructor_id = ? AND m.user_id = ?",
-    )
-    .bind(instructor)
-    .bind(student)
-    .fetch_one(db)
-    .await?;
+    let n: i64 = sqlx::query_scalar(TEACHES_SQL)
+        .bind(instructor)
+        .bind(student)
+        .fetch_one(db)
+        .await?;
     Ok(n > 0)
 }
 
@@ -127,23 +125,102 @@ pub async fn create(
     Ok((StatusCode::CREATED, Json(course_json(&st.db, id).await?)))
 }
 
-/// `GET /api/courses`
-#[utoipa::path(get, path = "/api/courses", responses((status = 200, body = [Course])))]
-pub async fn list(State(st): State<AppState>, user: CurrentUser) -> ApiResult<Json<Vec<Course>>> {
-    let ids: Vec<i64> = sqlx::query_scalar(
-        "SELECT c.id FROM courses c WHERE ?2 OR c.instructor_id = ?1
-            OR EXISTS (SELECT 1 FROM course_members m WHERE m.course_id = c.id AND m.user_id = ?1)
-         ORDER BY c.id",
-    )
-    .bind(user.id)
-    .bind(user.is_admin())
-    .fetch_all(&st.db)
-    .await?;
-    let mut out = Vec::with_capacity(ids.len());
-    for id in ids {
-        out.push(course_json(&st.db, id).await?);
+/// A course in a list: its members counted, not embedded (`GET /api/courses/{id}`
+/// and `GET /api/courses/{id}/members` list them).
+#[derive(Debug, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+pub struct CourseItem {
+    pub id: i64,
+    pub name: String,
+    #[sqlx(flatten)]
+    pub instructor: UserRef,
+    pub member_count: i64,
+}
+
+impl<'r> sqlx::FromRow<'r, sqlx::sqlite::SqliteRow> for UserRef {
+    fn from_row(row: &'r sqlx::sqlite::SqliteRow) -> Result<Self, sqlx::Error> {
+        use sqlx::Row;
+        Ok(Self {
+            id: row.try_get("instructor_id")?,
+            name: row.try_get("instructor_name")?,
+        })
     }
-    Ok(Json(out))
+}
+
+/// A page of the courses a user sees (?1 user, ?2 admin, ?3 after, ?4 limit).
+pub const LIST_SQL: &str = "SELECT c.id, c.name, u.id AS instructor_id, u.name AS instructor_name,
+       (SELECT COUNT(*) FROM course_members n WHERE n.course_id = c.id) AS member_count
+    FROM courses c JOIN users u ON u.id = c.instructor_id
+    WHERE c.id > ?3 AND (?2 OR c.instructor_id = ?1
+       OR c.id IN (SELECT m.course_id FROM course_members m WHERE m.user_id = ?1))
+    ORDER BY c.id LIMIT ?4";
+
+/// A page of a course's members (?1 course, ?2 after, ?3 limit).
+pub const MEMBERS_SQL: &str = "SELECT u.id, u.name, u.role, u.created_at FROM course_members m
+    JOIN users u ON u.id = m.user_id
+    WHERE m.course_id = ?1 AND m.user_id > ?2 ORDER BY m.user_id LIMIT ?3";
+
+/// Whether ?1 teaches a course ?2 is in.
+pub const TEACHES_SQL: &str =
+    "SELECT COUNT(*) FROM course_members m JOIN courses c ON c.id = m.course_id
+    WHERE c.instructor_id = ?1 AND m.user_id = ?2";
+
+#[derive(Deserialize)]
+pub struct PageQuery {
+    pub after: Option<String>,
+    pub limit: Option<String>,
+}
+
+/// `GET /api/courses?after=ID&limit=N`: the courses the caller sees (teaches, is in;
+/// all for an admin), by id, a page at a time.
+#[utoipa::path(get, path = "/api/courses", responses((status = 200, body = [CourseItem])))]
+pub async fn list(
+    State(st): State<AppState>,
+    user: CurrentUser,
+    Query(q): Query<PageQuery>,
+) -> ApiResult<axum::response::Response> {
+    let page = Page::parse(q.after.as_deref(), q.limit.as_deref(), 100, 500)?;
+    let mut rows: Vec<CourseItem> = sqlx::query_as(LIST_SQL)
+        .bind(user.id)
+        .bind(user.is_admin())
+        .bind(page.after.unwrap_or(0))
+        .bind(page.fetch())
+        .fetch_all(&st.db)
+        .await?;
+    let next = page.cut(&mut rows, |c| c.id);
+    Ok(page.respond(rows, next, "/api/courses", ""))
+}
+
+/// `GET /api/courses/{id}/members?after=ID&limit=N`: by user id, a page at a time.
+#[utoipa::path(get, path = "/api/courses/{id}/members", responses((status = 200, body = [User]), (status = 404)))]
+pub async fn members(
+    State(st): State<AppState>,
+    user: CurrentUser,
+    Path(id): Path<i64>,
+    Query(q): Query<PageQuery>,
+) -> ApiResult<axum::response::Response> {
+    let page = Page::parse(q.after.as_deref(), q.limit.as_deref(), 200, 1000)?;
+    let (instructor, _) = course_head(&st.db, id).await?;
+    if !(user.is_admin() || instructor == user.id || is_member(&st.db, id, user.id).await?) {
+        return Err(ApiError::not_found("course"));
+    }
+    let mut rows: Vec<User> = sqlx::query_as(MEMBERS_SQL)
+        .bind(id)
+        .bind(page.after.unwrap_or(0))
+        .bind(page.fetch())
+        .fetch_all(&st.db)
+        .await?;
+    let next = page.cut(&mut rows, |u| u.id);
+    Ok(page.respond(rows, next, &format!("/api/courses/{id}/members"), ""))
+}
+
+/// A course's instructor and name, without its members; 404 if there is none.
+pub async fn course_head(db: &SqlitePool, id: i64) -> ApiResult<(i64, String)> {
+    let row: Option<(i64, String)> =
+        sqlx::query_as("SELECT instructor_id, name FROM courses WHERE id = ?")
+            .bind(id)
+            .fetch_optional(db)
+            .await?;
+    row.ok_or_else(|| ApiError::not_found("course"))
 }
 
 /// `GET /api/courses/{id}`

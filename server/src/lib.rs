@@ -16,6 +16,8 @@ pub mod jobs;
 pub mod live;
 pub mod login_throttle;
 pub mod openapi;
+#[path = "http/page.rs"]
+pub mod page;
 pub mod rigs;
 pub mod state;
 pub mod users;

@@ -21,11 +21,43 @@ const CHANNEL_FRAMES: usize = 256;
 /// Rate of the live stream (Hz).
 pub const FRAME_RATE_HZ: f64 = 100.0;
 
-/// One published frame: run time and its JSON text (serialised once for all viewers).
+/// One sample of the stream, as numbers: what a stream keeps for replays (48
+/// bytes; its JSON text is made again when a late viewer asks for it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    pub t: f64,
+    pub x: f64,
+    pub theta: f64,
+    pub u: f64,
+    pub r: f64,
+    pub wall_ms: f64,
+}
+
+impl Sample {
+    /// The frame's JSON text.
+    pub fn json(&self) -> Utf8Bytes {
+        let Sample {
+            t,
+            x,
+            theta,
+            u,
+            r,
+            wall_ms,
+        } = *self;
+        format!(
+            r#"{{"type":"frame","t":{t:.4},"x":{x:.7},"theta":{theta:.7},"u":{u:.5},"r":{r:.6},"wall_ms":{wall_ms:.3}}}"#
+        )
+        .into()
+    }
+}
+
+/// One published frame: its sample and its JSON text (serialised once for all
+/// viewers).
 #[derive(Debug, Clone)]
 pub struct Frame {
     pub t: f64,
     pub json: Utf8Bytes,
+    pub sample: Sample,
 }
 
 impl Frame {
@@ -37,12 +69,21 @@ impl Frame {
     /// A frame of a sample taken at `wall_ms` (Unix ms): what viewers measure their
     /// end-to-end latency from.
     pub fn at(t: f64, x: f64, theta: f64, u: f64, r: f64, wall_ms: f64) -> Self {
-        let json = format!(
-            r#"{{"type":"frame","t":{t:.4},"x":{x:.7},"theta":{theta:.7},"u":{u:.5},"r":{r:.6},"wall_ms":{wall_ms:.3}}}"#
-        );
-        Self {
+        Self::of(Sample {
             t,
-            json: json.into(),
+            x,
+            theta,
+            u,
+            r,
+            wall_ms,
+        })
+    }
+
+    pub fn of(sample: Sample) -> Self {
+        Self {
+            t: sample.t,
+            json: sample.json(),
+            sample,
         }
     }
 }
@@ -58,8 +99,8 @@ pub fn unix_ms() -> f64 {
 /// The stream of one running job.
 pub struct LiveJob {
     frames: broadcast::Sender<Frame>,
-    /// Every frame so far, for `?since=` replays and reconnects.
-    history: Mutex<Vec<Frame>>,
+    /// Every frame so far, as numbers, for `?since=` replays and reconnects.
+    history: Mutex<Vec<Sample>>,
     ended: watch::Sender<bool>,
 }
 
@@ -75,7 +116,7 @@ impl LiveJob {
     /// Publish a frame to every viewer (never blocks on them).
     pub fn publish(&self, f: Frame) {
         if let Ok(mut h) = self.history.lock() {
-            h.push(f.clone());
+            h.push(f.sample);
         }
         let _ = self.frames.send(f);
     }
@@ -218,14 +259,14 @@ async fn forward_frames(
     let mut ended = live.ended.subscribe();
     let mut last_t = f64::NEG_INFINITY;
     if let Some(since) = since {
-        let replay: Vec<Frame> = live
+        let replay: Vec<Sample> = live
             .history
             .lock()
-            .map(|h| h.iter().filter(|f| f.t >= since - 1e-9).cloned().collect())
+            .map(|h| h.iter().filter(|f| f.t >= since - 1e-9).copied().collect())
             .unwrap_or_default();
         for f in replay {
             last_t = f.t;
-            socket.send(Message::Text(f.json)).await.map_err(|_| ())?;
+            socket.send(Message::Text(f.json())).await.map_err(|_| ())?;
         }
     }
     loop {

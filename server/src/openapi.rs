@@ -20,6 +20,7 @@ use utoipa::OpenApi;
         crate::courses::list,
         crate::courses::get,
         crate::courses::add_member,
+        crate::courses::members,
         crate::courses::import_roster,
         crate::rigs::list,
         crate::rigs::patch,

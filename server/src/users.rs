@@ -3,8 +3,9 @@
 use crate::auth::{hash_password, CurrentUser, Role};
 use crate::db;
 use crate::error::{parse_json, ApiError, ApiResult};
+use crate::page::Page;
 use crate::state::AppState;
-use axum::extract::State;
+use axum::extract::{Query, State};
 use axum::http::StatusCode;
 use axum::Json;
 use serde::{Deserialize, Serialize};
@@ -126,25 +127,50 @@ pub async fn create(
     Ok((StatusCode::CREATED, Json(user_json(&st.db, id).await?)))
 }
 
-/// `GET /api/users`
+/// An admin's page of users (?1 after, ?2 limit).
+pub const LIST_ALL_SQL: &str =
+    "SELECT id, name, role, created_at FROM users WHERE id > ?1 ORDER BY id LIMIT ?2";
+
+/// An instructor's page of users (?1 instructor, ?2 after, ?3 limit).
+pub const LIST_TEACHING_SQL: &str = "SELECT u.id, u.name, u.role, u.created_at FROM users u
+    WHERE u.id > ?2 AND (u.id = ?1
+       OR u.id IN (SELECT m.user_id FROM courses c JOIN course_members m ON m.course_id = c.id
+                   WHERE c.instructor_id = ?1)
+       OR (u.role = 'student' AND NOT EXISTS (SELECT 1 FROM course_members n WHERE n.user_id = u.id)))
+    ORDER BY u.id LIMIT ?3";
+
+#[derive(Deserialize)]
+pub struct PageQuery {
+    pub after: Option<String>,
+    pub limit: Option<String>,
+}
+
+/// `GET /api/users?after=ID&limit=N`: by id, a page at a time. An admin sees
+/// everyone; an instructor themself, their courses' members and the students in
+/// no course yet (to enrol them).
 #[utoipa::path(get, path = "/api/users", responses((status = 200, body = [User])))]
-pub async fn list(State(st): State<AppState>, user: CurrentUser) -> ApiResult<Json<Vec<User>>> {
+pub async fn list(
+    State(st): State<AppState>,
+    user: CurrentUser,
+    Query(q): Query<PageQuery>,
+) -> ApiResult<axum::response::Response> {
     user.require(Role::Instructor)?;
-    let rows = if user.is_admin() {
-        sqlx::query_as("SELECT id, name, role, created_at FROM users ORDER BY id")
+    let page = Page::parse(q.after.as_deref(), q.limit.as_deref(), 200, 1000)?;
+    let after = page.after.unwrap_or(0);
+    let mut rows: Vec<User> = if user.is_admin() {
+        sqlx::query_as(LIST_ALL_SQL)
+            .bind(after)
+            .bind(page.fetch())
             .fetch_all(&st.db)
             .await?
     } else {
-        sqlx::query_as(
-            "SELECT DISTINCT u.id, u.name, u.role, u.created_at FROM users u
-             LEFT JOIN course_members m ON m.user_id = u.id
-             LEFT JOIN courses c ON c.id = m.course_id
-             WHERE c.instructor_id = ?1 OR u.id = ?1 OR (u.role = 'student' AND m.user_id IS NULL)
-             ORDER BY u.id",
-        )
-        .bind(user.id)
-        .fetch_all(&st.db)
-        .await?
+        sqlx::query_as(LIST_TEACHING_SQL)
+            .bind(user.id)
+            .bind(after)
+            .bind(page.fetch())
+            .fetch_all(&st.db)
+            .await?
     };
-    Ok(Json(rows))
+    let next = page.cut(&mut rows, |u| u.id);
+    Ok(page.respond(rows, next, "/api/users", ""))
 }

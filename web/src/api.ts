@@ -89,6 +89,50 @@ export async function apiText(path: string): Promise<string> {
   return res.text();
 }
 
+/** One page of a list (docs/api.md, "Pages"): its rows and the next page's cursor. */
+export interface Page<T> {
+  items: T[];
+  /** Pass as `after` for the next page; `null` on the last page. */
+  next: number | null;
+}
+
+/** A page of a list: the first, or the one after the cursor `after`. */
+export async function apiPage<T>(path: string, after?: number | null): Promise<Page<T>> {
+  const url = after == null ? path : `${path}${path.includes("?") ? "&" : "?"}after=${after}`;
+  let res: Response;
+  try {
+    res = await fetch(url, { credentials: "same-origin", headers: { Accept: "application/json" } });
+  } catch {
+    throw new ApiError(0, "The lab server cannot be reached. Check your connection and try again.");
+  }
+  const text = await res.text();
+  let parsed: unknown = text;
+  try {
+    parsed = JSON.parse(text);
+  } catch {
+    /* plain text error */
+  }
+  if (!res.ok) {
+    const { message, field } = errorMessage(res.status, parsed);
+    throw new ApiError(res.status, message, field, parsed);
+  }
+  const next = res.headers.get("X-Next-After");
+  return { items: list<T>(parsed), next: next === null || next === "" ? null : Number(next) };
+}
+
+/** Every page of a short list (courses, a course's members), up to `maxPages`. */
+export async function allPages<T>(path: string, maxPages = 20): Promise<T[]> {
+  const out: T[] = [];
+  let after: number | null = null;
+  for (let i = 0; i < maxPages; i++) {
+    const p: Page<T> = await apiPage<T>(path, after);
+    out.push(...p.items);
+    if (p.next === null) break;
+    after = p.next;
+  }
+  return out;
+}
+
 /**
  * Whether the server has this feature at all: the route is unknown ("no such
  * API endpoint"), or the method is not served on it.

@@ -1,7 +1,7 @@
 // The grading service's API (docs/grading.md): assignments per course,
 // versioned; attempts; grades; the gradebook.
 
-import { api, isMissing, list } from "./api";
+import { allPages, api, isMissing, list } from "./api";
 
 export interface Criterion {
   metric: string;
@@ -77,7 +77,7 @@ export function assignmentName(a: Assignment): string {
 
 /** Every assignment of every course the caller sees; `null` when the server has no grading API. */
 export async function loadAssignments(): Promise<Assignment[] | null> {
-  const courses = list<{ id: number }>(await api("GET", "/api/courses"));
+  const courses = await allPages<{ id: number }>("/api/courses");
   try {
     const per = await Promise.all(courses.map((c) => api("GET", `/api/courses/${c.id}/assignments`).then((v) => list<Assignment>(v))));
     return per.flat();
@@ -92,7 +92,8 @@ export async function attemptOfJob(jobId: number): Promise<{ assignment: Assignm
   const as = await loadAssignments();
   if (!as) return null;
   for (const a of as) {
-    const atts = list<Attempt>(await api("GET", `/api/assignments/${a.id}/attempts`).catch(() => []));
+    // The attempt that ran this job only, not the assignment's whole list.
+    const atts = list<Attempt>(await api("GET", `/api/assignments/${a.id}/attempts?job_id=${jobId}`).catch(() => []));
     const att = atts.find((t) => t.job_id === jobId);
     if (att) return { assignment: a, attempt: att };
   }

@@ -34,6 +34,9 @@ pub enum What {
         #[arg(long, default_value_t = 64)]
         batch: usize,
     },
+    /// The server at a semester's size: every list endpoint, the gradebook, logins
+    /// at once, a recording download, queued virtual jobs' memory, storage.
+    Scale(super::bench_scale::Args),
     /// Convergence of the fixed-step integrator against a 10x finer run.
     Convergence {
         #[arg(long)]
@@ -80,6 +83,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             batch,
         } => bench_sim(json, duration, batch),
         What::Convergence { json } => convergence(json),
+        What::Scale(a) => super::bench_scale::run(a),
     }
 }
 

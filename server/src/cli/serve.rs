@@ -166,6 +166,17 @@ async fn serve(args: Args) -> anyhow::Result<()> {
     let state = AppState::new(pool, config, rigs);
     crate::rigs::worker::spawn_all(&state);
     crate::jobs::runner::resume_virtual(&state).await?;
+    crate::grading::api::resume_grading(&state).await?;
+    // Recordings stored before the column codec are rewritten in the background:
+    // readers take either codec meanwhile.
+    let db = state.db.clone();
+    tokio::spawn(async move {
+        match crate::jobs::store::migrate_recordings(&db, 64).await {
+            Ok(0) => {}
+            Ok(n) => tracing::info!("{n} recording(s) rewritten to the column codec"),
+            Err(e) => tracing::error!("rewriting recordings to the column codec: {e}"),
+        }
+    });
     let listener = tokio::net::TcpListener::bind(&args.bind)
         .await
         .with_context(|| format!("binding {}", args.bind))?;

@@ -11,6 +11,7 @@ use crate::auth::{CurrentUser, Role};
 use crate::courses;
 use crate::error::{parse_json, ApiError, ApiResult};
 use crate::jobs;
+use crate::page::Page;
 use crate::state::AppState;
 use axum::extract::{Path, Query, State};
 use axum::http::header::CONTENT_TYPE;
@@ -48,12 +49,13 @@ enum Access {
     Member,
 }
 
-/// 404 unless the caller may see the course (member, instructor, admin).
+/// 404 unless the caller may see the course (member, instructor, admin): two
+/// indexed lookups, never the member list.
 async fn access(st: &AppState, user: &CurrentUser, course_id: i64) -> ApiResult<Access> {
-    let c = courses::course_json(&st.db, course_id).await?;
-    if user.is_admin() || c.instructor.id == user.id {
+    let (instructor, _) = courses::course_head(&st.db, course_id).await?;
+    if user.is_admin() || instructor == user.id {
         Ok(Access::Manage)
-    } else if c.members.iter().any(|m| m.id == user.id) {
+    } else if courses::is_member(&st.db, course_id, user.id).await? {
         Ok(Access::Member)
     } else {
         Err(ApiError::not_found("course"))
@@ -367,8 +369,8 @@ async fn create_job(
     serde_json::from_slice(&bytes).map_err(ApiError::internal)
 }
 
-/// Grade the attempt as soon as its job ends (polling its status; a server
-/// restart loses the task, and the catch-up on every read grades it then).
+/// Grade the attempt as soon as its job ends (polling its status). Reads never
+/// grade: a restart loses these tasks, and `resume_grading` starts them again.
 fn spawn_grader(st: AppState, attempt_id: i64, job_id: i64) {
     tokio::spawn(async move {
         let mut wait = Duration::from_millis(50);
@@ -390,12 +392,15 @@ fn spawn_grader(st: AppState, attempt_id: i64, job_id: i64) {
     });
 }
 
-/// Grade any finished attempt of the assignment that has no grade yet.
-async fn catch_up(st: &AppState, assignment_id: i64) -> ApiResult<()> {
-    for t in gdb::ungraded(&st.db, assignment_id).await? {
-        grade_attempt(st, t, true).await?;
+/// At start-up: every attempt without a grade gets its grader again (those whose
+/// job ended while the server was down are graded at once).
+pub async fn resume_grading(st: &AppState) -> ApiResult<usize> {
+    let pending = gdb::pending(&st.db).await?;
+    let n = pending.len();
+    for (attempt_id, job_id) in pending {
+        spawn_grader(st.clone(), attempt_id, job_id);
     }
-    Ok(())
+    Ok(n)
 }
 
 /// Grade one attempt with its assignment's current version. `first` grades only an
@@ -475,36 +480,79 @@ async fn grade_attempt(st: &AppState, attempt_id: i64, first: bool) -> ApiResult
     Ok(())
 }
 
-async fn attempt_view(st: &AppState, t: &AttemptRow) -> ApiResult<Value> {
-    let history = gdb::grades(&st.db, t.id).await?;
+/// An attempt as the API shows it: its current grade in full, and its grading
+/// history as summaries (version, total, error, time: one row per grading).
+fn attempt_json(t: &AttemptRow, grade: Option<&gdb::GradeRow>, history: &[Value]) -> Value {
     let links = t.job_id.map(|j| {
         json!({"job": format!("/api/jobs/{j}"), "recording_csv": format!("/api/jobs/{j}/recording.csv"),
                "recording_json": format!("/api/jobs/{j}/recording.json")})
     });
-    Ok(json!({
+    json!({
         "id": t.id, "assignment_id": t.assignment_id,
         "student": {"id": t.student_id, "name": t.student},
         "number": t.number, "job_id": t.job_id, "job_status": t.job_status,
         "submitted_at": t.submitted_at, "links": links,
-        "grade": history.last(), "history": history,
-    }))
+        "grade": grade, "history": history,
+    })
 }
 
-/// `GET /api/assignments/{id}/attempts` — a student sees their own, the instructor all.
-#[utoipa::path(get, path = "/api/assignments/{id}/attempts", responses((status = 200, description = "attempts with their grades"), (status = 404)))]
+/// Attempts as the API shows them: three queries for the whole page.
+async fn attempt_views(st: &AppState, rows: &[AttemptRow]) -> ApiResult<Vec<Value>> {
+    let ids: Vec<i64> = rows.iter().map(|t| t.id).collect();
+    let grades = gdb::current_grades(&st.db, &ids).await?;
+    let mut history = gdb::grade_history(&st.db, &ids).await?;
+    Ok(rows
+        .iter()
+        .map(|t| {
+            attempt_json(
+                t,
+                grades.get(&t.id),
+                &history.remove(&t.id).unwrap_or_default(),
+            )
+        })
+        .collect())
+}
+
+async fn attempt_view(st: &AppState, t: &AttemptRow) -> ApiResult<Value> {
+    let mut v = attempt_views(st, std::slice::from_ref(t)).await?;
+    v.pop().ok_or_else(|| ApiError::internal("attempt view"))
+}
+
+#[derive(Deserialize)]
+struct AttemptsQuery {
+    after: Option<String>,
+    limit: Option<String>,
+    /// Only the attempt that ran this job.
+    job_id: Option<String>,
+}
+
+/// `GET /api/assignments/{id}/attempts?after=ID&limit=N&job_id=J` — a student sees
+/// their own, the instructor all; in submission order, a page at a time.
+#[utoipa::path(get, path = "/api/assignments/{id}/attempts", params(("after" = Option<i64>, Query, description = "the last attempt id of the previous page"), ("limit" = Option<i64>, Query, description = "1 to 200, default 50"), ("job_id" = Option<i64>, Query, description = "only the attempt that ran this job")), responses((status = 200, description = "attempts with their grades; Link / X-Next-After name the next page"), (status = 404)))]
 async fn list_attempts(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(id): Path<i64>,
-) -> ApiResult<Json<Vec<Value>>> {
+    Query(q): Query<AttemptsQuery>,
+) -> ApiResult<Response> {
+    let page = Page::parse(q.after.as_deref(), q.limit.as_deref(), 50, 200)?;
+    let job = q
+        .job_id
+        .as_deref()
+        .map(|s| {
+            s.parse::<i64>()
+                .map_err(|_| ApiError::validation("job_id", "must be a job id"))
+        })
+        .transpose()?;
     let (a, acc) = visible(&st, &user, id).await?;
-    catch_up(&st, a.id).await?;
     let who = (acc != Access::Manage).then_some(user.id);
-    let mut out = Vec::new();
-    for t in gdb::attempts(&st.db, a.id, who).await? {
-        out.push(attempt_view(&st, &t).await?);
-    }
-    Ok(Json(out))
+    let mut rows = match job {
+        Some(j) => gdb::attempt_of_job(&st.db, a.id, j, who).await?,
+        None => gdb::attempts(&st.db, a.id, who, page.after.unwrap_or(0), page.fetch()).await?,
+    };
+    let next = page.cut(&mut rows, |t| t.id);
+    let out = attempt_views(&st, &rows).await?;
+    Ok(page.respond(out, next, &format!("/api/assignments/{id}/attempts"), ""))
 }
 
 async fn gradebook_rows(
@@ -519,7 +567,6 @@ async fn gradebook_rows(
             "the gradebook is for the course's instructor",
         ));
     }
-    catch_up(st, a.id).await?;
     let policy = policy_of(q, a.policy)?;
     let students = gdb::students(&st.db, a.course_id).await?;
     let attempts = gdb::gradebook_attempts(&st.db, a.id, None).await?;
@@ -556,7 +603,14 @@ async fn gradebook_csv(
 }
 
 /// The counting grade of a student in every assignment the caller may see.
-async fn student_rows(st: &AppState, user: &CurrentUser, name: &str) -> ApiResult<Vec<Value>> {
+/// By assignment id; with a page, the assignments after its cursor (the rows
+/// then hold one more than the page, for `Page::cut`).
+async fn student_rows(
+    st: &AppState,
+    user: &CurrentUser,
+    name: &str,
+    page: Option<Page>,
+) -> ApiResult<Vec<Value>> {
     let sid: Option<i64> = sqlx::query_scalar("SELECT id FROM users WHERE name = ?")
         .bind(name)
         .fetch_optional(&st.db)
@@ -570,7 +624,11 @@ async fn student_rows(st: &AppState, user: &CurrentUser, name: &str) -> ApiResul
         }
         any_visible = true;
         for a in gdb::list_for_course(&st.db, course_id).await? {
-            catch_up(st, a.id).await?;
+            if let Some(p) = page {
+                if a.id <= p.after.unwrap_or(0) {
+                    continue;
+                }
+            }
             let att = gdb::gradebook_attempts(&st.db, a.id, Some(sid)).await?;
             let refs: Vec<_> = att.iter().collect();
             let c = gradebook::counting(&refs, a.policy);
@@ -588,6 +646,10 @@ async fn student_rows(st: &AppState, user: &CurrentUser, name: &str) -> ApiResul
     if !any_visible {
         return Err(ApiError::not_found("student"));
     }
+    out.sort_by_key(|r| r["assignment_id"].as_i64());
+    if let Some(p) = page {
+        out.truncate(usize::try_from(p.fetch()).unwrap_or(usize::MAX));
+    }
     Ok(out)
 }
 
@@ -597,9 +659,23 @@ async fn student_grades(
     State(st): State<AppState>,
     user: CurrentUser,
     Path(name): Path<String>,
-) -> ApiResult<Json<Value>> {
-    let rows = student_rows(&st, &user, &name).await?;
-    Ok(Json(json!({"student": name, "rows": rows})))
+    Query(q): Query<PageQuery>,
+) -> ApiResult<Response> {
+    let page = Page::parse(q.after.as_deref(), q.limit.as_deref(), 100, 500)?;
+    let mut rows = student_rows(&st, &user, &name, Some(page)).await?;
+    let next = page.cut(&mut rows, |r| r["assignment_id"].as_i64().unwrap_or(0));
+    Ok(page.respond(
+        json!({"student": name, "rows": rows, "next_after": next}),
+        next,
+        &format!("/api/students/{name}/grades"),
+        "",
+    ))
+}
+
+#[derive(Deserialize)]
+struct PageQuery {
+    after: Option<String>,
+    limit: Option<String>,
 }
 
 /// `GET /api/students/{name}/grades.csv`
@@ -609,7 +685,7 @@ async fn student_grades_csv(
     user: CurrentUser,
     Path(name): Path<String>,
 ) -> ApiResult<Response> {
-    let rows = student_rows(&st, &user, &name).await?;
+    let rows = student_rows(&st, &user, &name, None).await?;
     let mut w = csv::Writer::from_writer(Vec::new());
     let cols = [
         "course_id",

@@ -234,19 +234,6 @@ pub async fn drop_attempt(pool: &SqlitePool, attempt_id: i64) -> ApiResult<()> {
     Ok(())
 }
 
-/// Attempts (of an assignment) whose job has ended and that have no grade yet.
-pub async fn ungraded(pool: &SqlitePool, assignment_id: i64) -> ApiResult<Vec<i64>> {
-    Ok(sqlx::query_scalar(
-        "SELECT t.id FROM attempts t JOIN jobs j ON j.id = t.job_id
-         WHERE t.assignment_id = ? AND j.status IN ('done', 'failed', 'cancelled', 'interrupted')
-           AND NOT EXISTS (SELECT 1 FROM grades g WHERE g.attempt_id = t.id)
-         ORDER BY t.id",
-    )
-    .bind(assignment_id)
-    .fetch_all(pool)
-    .await?)
-}
-
 /// Every attempt of an assignment whose job has ended (for re-grading).
 pub async fn finished(pool: &SqlitePool, assignment_id: i64) -> ApiResult<Vec<i64>> {
     Ok(sqlx::query_scalar(
@@ -283,10 +270,12 @@ pub async fn insert_grade(
         ),
         None => (None, None, None),
     };
-    let r = sqlx::query(
+    let mut tx = pool.begin().await?;
+    let id: Option<i64> = sqlx::query_scalar(
         "INSERT INTO grades (attempt_id, version, total, metrics_json, score_json, error, note, graded_at)
          SELECT ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8
-         WHERE ?9 = 0 OR NOT EXISTS (SELECT 1 FROM grades WHERE attempt_id = ?1)",
+         WHERE ?9 = 0 OR NOT EXISTS (SELECT 1 FROM grades WHERE attempt_id = ?1)
+         RETURNING id",
     )
     .bind(attempt_id)
     .bind(g.version)
@@ -297,9 +286,18 @@ pub async fn insert_grade(
     .bind(g.note)
     .bind(db::now())
     .bind(first)
-    .execute(pool)
+    .fetch_optional(&mut *tx)
     .await?;
-    Ok(r.rows_affected() == 1)
+    // The attempt points at its current grade, so that reads take one row.
+    if let Some(id) = id {
+        sqlx::query("UPDATE attempts SET grade_id = ? WHERE id = ?")
+            .bind(id)
+            .bind(attempt_id)
+            .execute(&mut *tx)
+            .await?;
+    }
+    tx.commit().await?;
+    Ok(id.is_some())
 }
 
 /// An attempt with its job's status.
@@ -327,17 +325,40 @@ pub async fn attempt(pool: &SqlitePool, id: i64) -> ApiResult<Option<AttemptRow>
         .await?)
 }
 
-/// Attempts of an assignment, of one student or all, in submission order.
+/// A page of an assignment's attempts, of one student or all, in submission order:
+/// those after attempt `after`, at most `limit`.
 pub async fn attempts(
     pool: &SqlitePool,
     assignment_id: i64,
     student: Option<i64>,
+    after: i64,
+    limit: i64,
 ) -> ApiResult<Vec<AttemptRow>> {
-    Ok(sqlx::query_as(&format!(
-        "{ATTEMPTS} WHERE t.assignment_id = ?1 AND (?2 IS NULL OR t.student_id = ?2) ORDER BY t.id"
-    ))
-    .bind(assignment_id)
-    .bind(student)
+    Ok(sqlx::query_as(&attempts_sql(student.is_some()))
+        .bind(assignment_id)
+        .bind(after)
+        .bind(limit)
+        .bind(student)
+        .fetch_all(pool)
+        .await?)
+}
+
+/// The statement of `attempts` (?1 assignment, ?2 after, ?3 limit, ?4 student).
+pub fn attempts_sql(one_student: bool) -> String {
+    let filter = if one_student {
+        "t.student_id = ?4 AND t.assignment_id = ?1"
+    } else {
+        "t.assignment_id = ?1"
+    };
+    format!("{ATTEMPTS} WHERE {filter} AND t.id > ?2 ORDER BY t.id LIMIT ?3")
+}
+
+/// The attempts (ids) whose job has not been graded yet, with their job: what the
+/// grader has to do at start-up (a restart loses the grading tasks).
+pub async fn pending(pool: &SqlitePool) -> ApiResult<Vec<(i64, i64)>> {
+    Ok(sqlx::query_as(
+        "SELECT t.id, t.job_id FROM attempts t WHERE t.grade_id IS NULL AND t.job_id IS NOT NULL ORDER BY t.id",
+    )
     .fetch_all(pool)
     .await?)
 }
@@ -366,6 +387,22 @@ type GradeTuple = (
     String,
 );
 
+/// (attempt id, then a `GradeTuple`).
+type CurrentTuple = (
+    i64,
+    i64,
+    i64,
+    Option<f64>,
+    Option<String>,
+    Option<String>,
+    Option<String>,
+    Option<String>,
+    String,
+);
+
+/// (attempt id, grade id, version, total, error, graded_at).
+type HistoryTuple = (i64, i64, i64, Option<f64>, Option<String>, String);
+
 /// Every grade of an attempt, oldest first (the last is current).
 pub async fn grades(pool: &SqlitePool, attempt_id: i64) -> ApiResult<Vec<GradeRow>> {
     let rows: Vec<GradeTuple> = sqlx::query_as(
@@ -375,26 +412,121 @@ pub async fn grades(pool: &SqlitePool, attempt_id: i64) -> ApiResult<Vec<GradeRo
     .bind(attempt_id)
     .fetch_all(pool)
     .await?;
-    rows.into_iter()
-        .map(|(id, version, total, m, s, error, note, graded_at)| {
-            Ok(GradeRow {
-                id,
-                version,
-                total,
-                metrics: m
-                    .map(|m| serde_json::from_str(&m))
-                    .transpose()
-                    .map_err(ApiError::internal)?,
-                score: s
-                    .map(|s| serde_json::from_str(&s))
-                    .transpose()
-                    .map_err(ApiError::internal)?,
-                error,
-                note,
-                graded_at,
-            })
-        })
-        .collect()
+    rows.into_iter().map(grade_row).collect()
+}
+
+/// The current grade of each of these attempts (by attempt id), one query.
+pub async fn current_grades(
+    pool: &SqlitePool,
+    attempt_ids: &[i64],
+) -> ApiResult<std::collections::HashMap<i64, GradeRow>> {
+    let mut out = std::collections::HashMap::with_capacity(attempt_ids.len());
+    if attempt_ids.is_empty() {
+        return Ok(out);
+    }
+    let sql = current_grades_sql(attempt_ids.len());
+    let mut q = sqlx::query_as(&sql);
+    for id in attempt_ids {
+        q = q.bind(*id);
+    }
+    let rows: Vec<CurrentTuple> = q.fetch_all(pool).await?;
+    for (t, id, version, total, m, s, error, note, graded_at) in rows {
+        out.insert(
+            t,
+            grade_row((id, version, total, m, s, error, note, graded_at))?,
+        );
+    }
+    Ok(out)
+}
+
+/// The grading history of each of these attempts (by attempt id), oldest first,
+/// as summaries: `{id, version, total, error, graded_at}`. One query.
+pub async fn grade_history(
+    pool: &SqlitePool,
+    attempt_ids: &[i64],
+) -> ApiResult<std::collections::HashMap<i64, Vec<serde_json::Value>>> {
+    let mut out: std::collections::HashMap<i64, Vec<serde_json::Value>> = Default::default();
+    if attempt_ids.is_empty() {
+        return Ok(out);
+    }
+    let sql = grade_history_sql(attempt_ids.len());
+    let mut q = sqlx::query_as(&sql);
+    for id in attempt_ids {
+        q = q.bind(*id);
+    }
+    let rows: Vec<HistoryTuple> = q.fetch_all(pool).await?;
+    for (t, id, version, total, error, graded_at) in rows {
+        out.entry(t).or_default().push(serde_json::json!({
+            "id": id, "version": version, "total": total, "error": error, "graded_at": graded_at,
+        }));
+    }
+    Ok(out)
+}
+
+/// The statement of `attempt_of_job` (?1 job, ?2 assignment, ?3 student or null).
+pub fn attempt_of_job_sql() -> String {
+    format!("{ATTEMPTS} WHERE t.job_id = ?1 AND t.assignment_id = ?2 AND (?3 IS NULL OR t.student_id = ?3)")
+}
+
+/// The attempt of an assignment that ran a job (of one student, or anyone's).
+pub async fn attempt_of_job(
+    pool: &SqlitePool,
+    assignment_id: i64,
+    job_id: i64,
+    student: Option<i64>,
+) -> ApiResult<Vec<AttemptRow>> {
+    Ok(sqlx::query_as(&attempt_of_job_sql())
+        .bind(job_id)
+        .bind(assignment_id)
+        .bind(student)
+        .fetch_all(pool)
+        .await?)
+}
+
+/// `?1, ?2, ..., ?n`.
+fn placeholders(n: usize) -> String {
+    (1..=n)
+        .map(|i| format!("?{i}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The statement of `current_grades` for `n` attempts.
+pub fn current_grades_sql(n: usize) -> String {
+    format!(
+        "SELECT t.id, g.id, g.version, g.total, g.metrics_json, g.score_json, g.error, g.note, g.graded_at
+         FROM attempts t JOIN grades g ON g.id = t.grade_id WHERE t.id IN ({})",
+        placeholders(n)
+    )
+}
+
+/// The statement of `grade_history` for `n` attempts.
+pub fn grade_history_sql(n: usize) -> String {
+    format!(
+        "SELECT attempt_id, id, version, total, error, graded_at FROM grades
+         WHERE attempt_id IN ({}) ORDER BY attempt_id, id",
+        placeholders(n)
+    )
+}
+
+fn grade_row(t: GradeTuple) -> ApiResult<GradeRow> {
+    let (id, version, total, m, s, error, note, graded_at) = t;
+    Ok(GradeRow {
+        id,
+        version,
+        total,
+        metrics: m
+            .map(|m| serde_json::from_str(&m))
+            .transpose()
+            .map_err(ApiError::internal)?,
+        score: s
+            .map(|s| serde_json::from_str(&s))
+            .transpose()
+            .map_err(ApiError::internal)?,
+        error,
+        note,
+        graded_at,
+    })
 }
 
 /// The current grade of each attempt of an assignment, for the gradebook.
@@ -403,37 +535,52 @@ pub async fn gradebook_attempts(
     assignment_id: i64,
     student: Option<i64>,
 ) -> ApiResult<Vec<GradedAttempt>> {
-    Ok(sqlx::query_as::<_, GradedAttempt>(
-        "SELECT t.student_id, t.number, t.job_id, g.total, g.version, g.graded_at
-         FROM attempts t
-         LEFT JOIN grades g ON g.id = (SELECT MAX(id) FROM grades WHERE attempt_id = t.id)
-         WHERE t.assignment_id = ?1 AND (?2 IS NULL OR t.student_id = ?2)
-         ORDER BY t.id",
+    Ok(
+        sqlx::query_as::<_, GradedAttempt>(&gradebook_sql(student.is_some()))
+            .bind(assignment_id)
+            .bind(student)
+            .fetch_all(pool)
+            .await?,
     )
-    .bind(assignment_id)
-    .bind(student)
-    .fetch_all(pool)
-    .await?)
 }
+
+/// The statement of `gradebook_attempts` (?1 assignment, ?2 student): one row per
+/// attempt, its current grade joined through `grade_id`.
+pub fn gradebook_sql(one_student: bool) -> String {
+    let filter = if one_student {
+        "t.student_id = ?2 AND t.assignment_id = ?1"
+    } else {
+        "t.assignment_id = ?1"
+    };
+    format!(
+        "SELECT t.student_id, t.number, t.job_id, g.total, g.version, g.graded_at
+         FROM attempts t LEFT JOIN grades g ON g.id = t.grade_id
+         WHERE {filter} ORDER BY t.id"
+    )
+}
+
+/// The statement of `students`.
+pub const STUDENTS_SQL: &str =
+    "SELECT u.id, u.name FROM course_members m JOIN users u ON u.id = m.user_id
+    WHERE m.course_id = ? AND u.role = 'student' ORDER BY u.name";
 
 /// The students of a course (id, name), by name.
 pub async fn students(pool: &SqlitePool, course_id: i64) -> ApiResult<Vec<(i64, String)>> {
-    Ok(sqlx::query_as(
-        "SELECT u.id, u.name FROM course_members m JOIN users u ON u.id = m.user_id
-         WHERE m.course_id = ? AND u.role = 'student' ORDER BY u.name",
-    )
-    .bind(course_id)
-    .fetch_all(pool)
-    .await?)
+    Ok(sqlx::query_as(STUDENTS_SQL)
+        .bind(course_id)
+        .fetch_all(pool)
+        .await?)
 }
+
+/// The statement of `courses_of`.
+pub const COURSES_OF_SQL: &str =
+    "SELECT c.id, c.instructor_id FROM course_members m JOIN courses c ON c.id = m.course_id
+    WHERE m.user_id = ? ORDER BY c.id";
 
 /// The courses a student is in (ids).
 pub async fn courses_of(pool: &SqlitePool, student_id: i64) -> ApiResult<Vec<(i64, i64)>> {
-    Ok(sqlx::query_as(
-        "SELECT c.id, c.instructor_id FROM course_members m JOIN courses c ON c.id = m.course_id
-         WHERE m.user_id = ? ORDER BY c.id",
-    )
-    .bind(student_id)
-    .fetch_all(pool)
-    .await?)
+    Ok(sqlx::query_as(COURSES_OF_SQL)
+        .bind(student_id)
+        .fetch_all(pool)
+        .await?)
 }

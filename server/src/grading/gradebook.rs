@@ -81,11 +81,16 @@ pub fn counting(attempts: &[&GradedAttempt], policy: Policy) -> Option<GradedAtt
 /// The gradebook of `students` (id, name), every one listed, ranked by total
 /// (highest first; the ungraded last, by name).
 pub fn build(students: &[(i64, String)], attempts: &[GradedAttempt], policy: Policy) -> Vec<Row> {
+    // Grouped once: O(students + attempts), not a scan of the attempts per student.
+    let mut by_student: std::collections::HashMap<i64, Vec<&GradedAttempt>> =
+        std::collections::HashMap::with_capacity(students.len());
+    for a in attempts {
+        by_student.entry(a.student_id).or_default().push(a);
+    }
     let mut rows: Vec<Row> = students
         .iter()
         .map(|(id, name)| {
-            let mine: Vec<&GradedAttempt> =
-                attempts.iter().filter(|a| a.student_id == *id).collect();
+            let mine = by_student.remove(id).unwrap_or_default();
             let c = counting(&mine, policy);
             Row {
                 rank: None,

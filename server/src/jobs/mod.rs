@@ -6,6 +6,8 @@ pub mod experiment;
 pub mod frames;
 pub mod metrics;
 pub mod precheck;
+#[path = "../lab/jobs/recording_codec.rs"]
+pub mod recording_codec;
 pub mod runner;
 pub mod store;
 pub mod submission;
@@ -101,16 +103,18 @@ pub async fn submit(
 #[derive(Deserialize)]
 pub struct ListQuery {
     pub status: Option<String>,
-    pub limit: Option<i64>,
+    pub after: Option<String>,
+    pub limit: Option<String>,
 }
 
-/// `GET /api/jobs`
+/// `GET /api/jobs?status=S&after=ID&limit=N`: newest first, a page at a time (the
+/// next page's cursor in `Link` and `X-Next-After`, docs/api.md "Pages").
 #[utoipa::path(get, path = "/api/jobs", responses((status = 200)))]
 pub async fn list(
     State(st): State<AppState>,
     user: CurrentUser,
     Query(q): Query<ListQuery>,
-) -> ApiResult<Json<Vec<serde_json::Value>>> {
+) -> ApiResult<Response> {
     const STATUSES: [&str; 6] = [
         "queued",
         "running",
@@ -127,17 +131,20 @@ pub async fn list(
             ));
         }
     }
-    let limit = q.limit.unwrap_or(100);
-    if !(1..=1000).contains(&limit) {
-        return Err(ApiError::validation("limit", "must be 1 to 1000"));
-    }
-    let who = (user.role != Role::Admin).then_some(user.id);
-    let rows = store::list(&st.db, who, q.status.as_deref(), limit).await?;
+    let page = crate::page::Page::parse(q.after.as_deref(), q.limit.as_deref(), 100, 1000)?;
+    let who = match user.role {
+        Role::Admin => store::Visible::All,
+        Role::Instructor => store::Visible::Teaching(user.id),
+        Role::Student => store::Visible::Own(user.id),
+    };
+    let mut rows = store::list(&st.db, who, q.status.as_deref(), page.after, page.fetch()).await?;
+    let next = page.cut(&mut rows, |r| r.id);
     let mut out = Vec::with_capacity(rows.len());
     for r in &rows {
         out.push(view::job_json(&st, r).await?);
     }
-    Ok(Json(out))
+    let query = crate::page::query_string([("status", q.status.as_deref())]);
+    Ok(page.respond(out, next, "/api/jobs", &query))
 }
 
 /// `GET /api/jobs/{id}`
@@ -215,7 +222,7 @@ pub async fn recording_json(
     Path(id): Path<i64>,
 ) -> ApiResult<Response> {
     access::visible_job(&st.db, &user, id).await?;
-    let (side, _) = store::recording_texts(&st.db, id)
+    let side = store::recording_sidecar(&st.db, id)
         .await?
         .ok_or_else(|| ApiError::not_found("recording (yet)"))?;
     Ok(([(CONTENT_TYPE, "application/json")], side).into_response())

@@ -68,7 +68,6 @@ async fn run_virtual(st: &AppState, id: i64) -> ApiResult<()> {
         .await
         .map_err(ApiError::internal)?;
     let wall_s = t0.elapsed().as_secs_f64();
-    drop(permit);
     let rec = res.recording;
     let m = metrics::compute(&rec, configuration, params.force_limit_n, res.stop_hits);
     let telemetry = serde_json::json!({
@@ -88,13 +87,24 @@ async fn run_virtual(st: &AppState, id: i64) -> ApiResult<()> {
         },
     )
     .await?;
+    // The permit bounds the runs that hold a whole recording, while computed and
+    // while stored: the worker count, not the queue, sets the memory.
+    drop(permit);
+    // The recording is stored: only its 100 Hz frames stay for the replay (40
+    // bytes a frame, against about 60 a sample at 2 kHz: 0.24 MB for a 60 s run
+    // instead of 7.4 MB).
+    let replay: Vec<[f64; 5]> = frames::indices(&rec)
+        .map(|i| {
+            let r = rec.r.as_ref().map_or(0.0, |r| r[i]);
+            [rec.t[i], rec.x[i], rec.theta[i], rec.u[i], r]
+        })
+        .collect();
+    drop(rec);
     // Replay at 100 Hz in real time for the viewers, from the run's start.
     let start = tokio::time::Instant::now();
-    for i in frames::indices(&rec) {
-        let t = rec.t[i];
+    for [t, x, theta, u, r] in replay {
         tokio::time::sleep_until(start + Duration::from_secs_f64(t)).await;
-        let r = rec.r.as_ref().map_or(0.0, |r| r[i]);
-        live.publish(Frame::new(t, rec.x[i], rec.theta[i], rec.u[i], r));
+        live.publish(Frame::new(t, x, theta, u, r));
     }
     st.live.close(id);
     Ok(())

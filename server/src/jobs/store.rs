@@ -1,19 +1,19 @@
 //! Jobs in the database: insert (committed before the id is returned, the per-student
 //! queued limit checked in the same statement), state changes, and recordings stored
-//! compactly: the interchange CSV deflated, not one row per sample.
+//! compactly: the interchange CSV in the column codec (`recording_codec`), not one
+//! row per sample.
 
 use super::design::Designed;
 use super::metrics::Metrics;
+use super::recording_codec;
 use super::submission::Submission;
 use crate::db;
 use crate::error::{ApiError, ApiResult};
 use flate2::read::DeflateDecoder;
-use flate2::write::DeflateEncoder;
-use flate2::Compression;
 use rt_loop::recording::Recording;
 use serde::{Deserialize, Serialize};
 use sqlx::SqlitePool;
-use std::io::{Read, Write};
+use std::io::Read;
 
 /// A job's row (with its owner's name).
 #[derive(Debug, Clone, sqlx::FromRow)]
@@ -179,24 +179,57 @@ pub async fn get(pool: &SqlitePool, id: i64) -> ApiResult<Option<JobRow>> {
         .await?)
 }
 
-/// Jobs by a filter clause over `j` (e.g. "j.owner_id = ?"), newest first.
+/// Whose jobs a list shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Visible {
+    /// Every job (an admin).
+    All,
+    /// One user's own jobs (a student).
+    Own(i64),
+    /// An instructor's own and those of the students of the courses they teach.
+    Teaching(i64),
+}
+
+/// A page of jobs, newest first: those with an id below `before` (all when
+/// `None`), at most `limit`, optionally of one status.
 pub async fn list(
     pool: &SqlitePool,
-    visible_to: Option<i64>,
+    visible: Visible,
     status: Option<&str>,
+    before: Option<i64>,
     limit: i64,
 ) -> ApiResult<Vec<JobRow>> {
-    let sql = format!(
-        "{SELECT} WHERE (?1 IS NULL OR j.owner_id = ?1 OR j.owner_id IN (
-            SELECT m.user_id FROM course_members m JOIN courses c ON c.id = m.course_id WHERE c.instructor_id = ?1))
-          AND (?2 IS NULL OR j.status = ?2) ORDER BY j.id DESC LIMIT ?3"
-    );
-    Ok(sqlx::query_as(&sql)
-        .bind(visible_to)
+    let user = match visible {
+        Visible::All => None,
+        Visible::Own(u) | Visible::Teaching(u) => Some(u),
+    };
+    Ok(sqlx::query_as(&list_sql(visible, status.is_some()))
+        .bind(before.unwrap_or(i64::MAX))
+        .bind(user)
         .bind(status)
         .bind(limit)
         .fetch_all(pool)
         .await?)
+}
+
+/// The statement of `list` (?1 before, ?2 user, ?3 status, ?4 limit). Each case
+/// is its own statement so that each uses its index (migrations/0004_scale.sql):
+/// the owner's index for one user, the primary key (from the cursor down,
+/// stopping after `limit` rows) for the rest.
+pub fn list_sql(visible: Visible, by_status: bool) -> String {
+    let who = match visible {
+        Visible::All => "",
+        Visible::Own(_) => " AND j.owner_id = ?2",
+        // `+` keeps the planner off the owner index here: merging every visible
+        // owner's jobs and sorting them costs O(visible jobs) a page, where walking
+        // the primary key down from the cursor stops after `limit` visible rows.
+        Visible::Teaching(_) => {
+            " AND (+j.owner_id = ?2 OR +j.owner_id IN (SELECT m.user_id FROM courses c
+               JOIN course_members m ON m.course_id = c.id WHERE c.instructor_id = ?2))"
+        }
+    };
+    let status = if by_status { " AND j.status = ?3" } else { "" };
+    format!("{SELECT} WHERE j.id < ?1{who}{status} ORDER BY j.id DESC LIMIT ?4")
 }
 
 /// Queued -> running. False if the job is no longer queued or (for a rig) another
@@ -230,7 +263,19 @@ pub struct Outcome<'a> {
 /// Record the end of a running (or queued, for a cancel) job and its recording, in
 /// one transaction. False if the job had already ended.
 pub async fn finish(pool: &SqlitePool, id: i64, out: Outcome<'_>) -> ApiResult<bool> {
-    let blob = out.recording.map(compress).transpose()?;
+    // Writing the CSV and encoding it take tens of milliseconds a minute of run:
+    // on the blocking pool, not on the threads that answer requests.
+    let blob = match out.recording {
+        Some(rec) => {
+            let rec = rec.clone();
+            Some(
+                tokio::task::spawn_blocking(move || compress(&rec))
+                    .await
+                    .map_err(ApiError::internal)??,
+            )
+        }
+        None => None,
+    };
     let js = |v: Option<String>| v;
     let stopped = js(out
         .stopped
@@ -262,10 +307,11 @@ pub async fn finish(pool: &SqlitePool, id: i64, out: Outcome<'_>) -> ApiResult<b
     }
     if let (Some(rec), Some((side, csv, raw))) = (out.recording, blob) {
         sqlx::query(
-            "INSERT OR REPLACE INTO recordings (job_id, sidecar_json, csv_deflate, samples, raw_bytes) VALUES (?, ?, ?, ?, ?)",
+            "INSERT OR REPLACE INTO recordings (job_id, sidecar_json, codec, blob, samples, raw_bytes) VALUES (?, ?, ?, ?, ?, ?)",
         )
         .bind(id)
         .bind(side)
+        .bind(CODEC)
         .bind(csv)
         .bind(rec.len() as i64)
         .bind(raw as i64)
@@ -276,30 +322,97 @@ pub async fn finish(pool: &SqlitePool, id: i64, out: Outcome<'_>) -> ApiResult<b
     Ok(true)
 }
 
-/// (sidecar, deflated CSV, raw CSV size).
+/// (sidecar, the CSV in the stored codec, raw CSV size).
 fn compress(rec: &Recording) -> ApiResult<(String, Vec<u8>, usize)> {
     let csv = rec.csv_string();
-    let mut enc = DeflateEncoder::new(Vec::with_capacity(csv.len() / 4), Compression::default());
-    enc.write_all(csv.as_bytes()).map_err(ApiError::internal)?;
-    let blob = enc.finish().map_err(ApiError::internal)?;
+    let blob = recording_codec::encode(&csv).map_err(ApiError::internal)?;
     Ok((rec.sidecar_json(), blob, csv.len()))
+}
+
+/// The stored codec of recordings written now (migrations/0004_scale.sql).
+pub const CODEC: &str = "cpr1";
+/// The codec of recordings written before it: the CSV deflated.
+const CODEC_DEFLATE: &str = "csv-deflate";
+
+/// The CSV text of a stored blob.
+fn blob_csv(codec: &str, blob: &[u8]) -> ApiResult<String> {
+    match codec {
+        CODEC => recording_codec::decode(blob).map_err(ApiError::internal),
+        CODEC_DEFLATE => {
+            let mut csv = String::new();
+            DeflateDecoder::new(blob)
+                .take(recording_codec::MAX_DECODED_BYTES as u64)
+                .read_to_string(&mut csv)
+                .map_err(ApiError::internal)?;
+            Ok(csv)
+        }
+        other => Err(ApiError::internal(format!(
+            "unknown recording codec `{other}`"
+        ))),
+    }
 }
 
 /// A job's recording as stored: (sidecar JSON, CSV text).
 pub async fn recording_texts(pool: &SqlitePool, id: i64) -> ApiResult<Option<(String, String)>> {
-    let row: Option<(String, Vec<u8>)> =
-        sqlx::query_as("SELECT sidecar_json, csv_deflate FROM recordings WHERE job_id = ?")
+    let row: Option<(String, String, Vec<u8>)> =
+        sqlx::query_as("SELECT sidecar_json, codec, blob FROM recordings WHERE job_id = ?")
             .bind(id)
             .fetch_optional(pool)
             .await?;
-    row.map(|(side, blob)| {
-        let mut csv = String::new();
-        DeflateDecoder::new(blob.as_slice())
-            .read_to_string(&mut csv)
-            .map_err(ApiError::internal)?;
-        Ok((side, csv))
-    })
-    .transpose()
+    row.map(|(side, codec, blob)| Ok((side, blob_csv(&codec, &blob)?)))
+        .transpose()
+}
+
+/// A job's recording's sidecar (`recording.json`), without reading its samples.
+pub async fn recording_sidecar(pool: &SqlitePool, id: i64) -> ApiResult<Option<String>> {
+    Ok(
+        sqlx::query_scalar("SELECT sidecar_json FROM recordings WHERE job_id = ?")
+            .bind(id)
+            .fetch_optional(pool)
+            .await?,
+    )
+}
+
+/// Rewrite recordings stored before the column codec into it, `batch` rows per
+/// transaction, until none is left; returns how many were rewritten. Idempotent
+/// (a row is rewritten once, whatever stops the server in between) and safe while
+/// the server runs: readers take either codec.
+pub async fn migrate_recordings(pool: &SqlitePool, batch: i64) -> ApiResult<u64> {
+    let mut done = 0u64;
+    loop {
+        let rows: Vec<(i64, Vec<u8>)> =
+            sqlx::query_as("SELECT job_id, blob FROM recordings WHERE codec = ? LIMIT ?")
+                .bind(CODEC_DEFLATE)
+                .bind(batch)
+                .fetch_all(pool)
+                .await?;
+        if rows.is_empty() {
+            return Ok(done);
+        }
+        let encoded = tokio::task::spawn_blocking(move || {
+            rows.into_iter()
+                .map(|(id, blob)| {
+                    let csv = blob_csv(CODEC_DEFLATE, &blob)?;
+                    let enc = recording_codec::encode(&csv).map_err(ApiError::internal)?;
+                    Ok((id, enc))
+                })
+                .collect::<ApiResult<Vec<_>>>()
+        })
+        .await
+        .map_err(ApiError::internal)??;
+        let mut tx = pool.begin().await?;
+        for (id, blob) in encoded {
+            sqlx::query("UPDATE recordings SET blob = ?, codec = ? WHERE job_id = ? AND codec = ?")
+                .bind(blob)
+                .bind(CODEC)
+                .bind(id)
+                .bind(CODEC_DEFLATE)
+                .execute(&mut *tx)
+                .await?;
+            done += 1;
+        }
+        tx.commit().await?;
+    }
 }
 
 /// A job's recording, parsed.

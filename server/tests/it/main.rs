@@ -19,3 +19,5 @@ mod grading_assignment;
 mod grading_cli;
 mod grading_metrics;
 mod grading_paper;
+mod query_plans;
+mod scale_api;

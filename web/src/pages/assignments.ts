@@ -1,7 +1,7 @@
 // Assignments: the experiment every attempt runs, the rules, and the
 // criteria it is graded by (a metric, a threshold or a scoring band, a weight).
 
-import { api, list } from "../api";
+import { allPages, api } from "../api";
 import { assignmentName, loadAssignments, type Assignment, type AssignmentSpec, type Criterion } from "../assignments-api";
 import type { Ctx } from "../main";
 import { field, fmtTime, fromLocalInput, h, numberInput, select, showError, showOk, statusBox, table, toLocalInput } from "../ui";
@@ -84,7 +84,7 @@ export async function assignmentsPage(root: HTMLElement, _ctx: Ctx): Promise<voi
   root.append(h("h1", {}, "Assignments"));
   const status = statusBox();
   const listBox = h("div", {}, h("p", {}, "Loading…"));
-  const courses = list<Course>(await api("GET", "/api/courses").catch(() => []));
+  const courses = await allPages<Course>("/api/courses").catch((): Course[] => []);
 
 
   // --- the form (create, or edit the one picked from the list)

@@ -1,4 +1,4 @@
-import { api, jobPosition, list, type Job } from "../api";
+import { api, apiPage, jobPosition, list, type Job } from "../api";
 import { assignmentName, loadAssignments, type StudentGrade } from "../assignments-api";
 import type { Ctx } from "../main";
 import { badge, fmt, fmtTime, h, showError, statusBox, table } from "../ui";
@@ -57,7 +57,21 @@ function jobRow(j: Job): (Node | string)[] {
 export async function dashboardPage(root: HTMLElement, ctx: Ctx): Promise<void> {
   const jobsBox = h("section", { "aria-labelledby": "jobs-h" }, h("h2", { id: "jobs-h" }, "My experiments"));
   const jobsList = h("div", {}, h("p", {}, "Loading…"));
-  jobsBox.append(jobsList);
+  // Older experiments, a page at a time (the list above refreshes its first page).
+  const olderList = h("div", {});
+  const olderButton = h("button", { type: "button", class: "secondary", hidden: true }, "Show older experiments");
+  let olderAfter: number | null = null;
+  olderButton.addEventListener("click", async () => {
+    try {
+      const p = await apiPage<Job>("/api/jobs?limit=50", olderAfter);
+      olderAfter = p.next;
+      if (p.items.length) olderList.append(table(["Job", "Submitted", "Target", "Configuration", "Status", "Queue position", ""], p.items.map(jobRow)));
+      olderButton.hidden = olderAfter === null;
+    } catch (e) {
+      showError(olderList, e);
+    }
+  });
+  jobsBox.append(jobsList, olderList, olderButton);
   const bookBox = h("section", { "aria-labelledby": "book-h" }, h("h2", { id: "book-h" }, "Rig time"));
   const bookList = h("div", {}, h("p", {}, "Loading…"));
   const bookStatus = statusBox();
@@ -76,7 +90,13 @@ export async function dashboardPage(root: HTMLElement, ctx: Ctx): Promise<void> 
   const refreshJobs = async () => {
     if (left) return;
     try {
-      const jobs = list<Job>(await api("GET", "/api/jobs?limit=50"));
+      const first = await apiPage<Job>("/api/jobs?limit=50");
+      const jobs = first.items;
+      // The first older page starts after this one (set once, so pages never repeat).
+      if (olderAfter === null && olderList.childElementCount === 0) {
+        olderAfter = first.next;
+        olderButton.hidden = olderAfter === null;
+      }
       // Never rebuild the table under a keyboard user's focus.
       if (jobsList.contains(document.activeElement)) {
         timer = window.setTimeout(refreshJobs, 2000);

@@ -1,7 +1,7 @@
 // Students and courses: create courses, add students one by one or from a
 // CSV roster (header name,password).
 
-import { api, list, type Me } from "../api";
+import { allPages, api, apiPage, type Me } from "../api";
 import type { Ctx } from "../main";
 import { field, h, select, showError, showOk, statusBox, table } from "../ui";
 
@@ -9,7 +9,8 @@ interface Course {
   id: number;
   name: string;
   instructor?: { id: number; name: string };
-  members?: Me[];
+  /** How many are enrolled (the list counts them; `GET /api/courses/{id}/members` names them). */
+  member_count?: number;
 }
 
 export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
@@ -22,12 +23,12 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
   const rosterCourse = select("roster-course", []);
   const refresh = async () => {
     try {
-      courses = list<Course>(await api("GET", "/api/courses"));
+      courses = await allPages<Course>("/api/courses");
       coursesBox.replaceChildren(
         courses.length
           ? table(
               ["Course", "Instructor", "Students"],
-              courses.map((c) => [c.name, c.instructor?.name ?? "—", (c.members ?? []).map((m) => m.name).join(", ") || "none yet"]),
+              courses.map((c) => [c.name, c.instructor?.name ?? "—", c.member_count ? String(c.member_count) : "none yet"]),
             )
           : h("p", {}, "No courses yet."),
       );
@@ -37,8 +38,26 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
         if (keep) s.value = keep;
         else if (courses.length) s.value = String(courses[courses.length - 1].id);
       }
-      const users = list<Me>(await api("GET", "/api/users"));
-      usersBox.replaceChildren(table(["Name", "Role"], users.map((u) => [u.name, u.role])));
+      // A page of accounts at a time, the next one on request.
+      const first = await apiPage<Me>("/api/users");
+      const users = [...first.items];
+      let next = first.next;
+      const more = h("button", { type: "button", class: "secondary" }, "Show more accounts");
+      const render = () => {
+        usersBox.replaceChildren(table(["Name", "Role"], users.map((u) => [u.name, u.role])));
+        if (next !== null) usersBox.append(more);
+      };
+      more.addEventListener("click", async () => {
+        try {
+          const p = await apiPage<Me>("/api/users", next);
+          users.push(...p.items);
+          next = p.next;
+          render();
+        } catch (e) {
+          showError(status, e);
+        }
+      });
+      render();
     } catch (e) {
       showError(status, e);
     }

@@ -1,6 +1,6 @@
 // The rig timetable: slots per rig (create, move, delete) and who booked them.
 
-import { api, list } from "../api";
+import { allPages, api, list } from "../api";
 import type { Ctx } from "../main";
 import { field, fmtTime, fromLocalInput, h, select, showError, showOk, statusBox, table, toLocalInput } from "../ui";
 import { loadRigs, type Slot } from "./dashboard";
@@ -12,7 +12,7 @@ interface Course {
 
 export async function timetablePage(root: HTMLElement, _ctx: Ctx): Promise<void> {
   const rigs = await loadRigs();
-  const courses = list<Course>(await api("GET", "/api/courses").catch(() => []));
+  const courses = await allPages<Course>("/api/courses").catch((): Course[] => []);
   if (rigs.length === 0) {
     root.append(h("h1", {}, "Rig timetable"), h("p", {}, "No rigs are configured."));
     return;

@@ -1,0 +1,118 @@
+//! Every list query's plan uses an index: `EXPLAIN QUERY PLAN` of the stores'
+//! list statements against a migrated database, failing on a full scan of
+//! `jobs`, `attempts`, `grades` or `course_members` (a `SCAN` of the table, with
+//! or without an index: both read every row).
+
+use server::jobs::store::{list_sql, Visible};
+use sqlx::SqlitePool;
+use std::collections::HashMap;
+
+/// Tables that grow with a semester's data.
+const GROWING: [&str; 4] = ["jobs", "attempts", "grades", "course_members"];
+
+/// alias -> table, from the `FROM`/`JOIN` clauses of a statement.
+fn aliases(sql: &str) -> HashMap<String, String> {
+    let words: Vec<String> = sql
+        .replace(['(', ')', ','], " ")
+        .split_whitespace()
+        .map(str::to_string)
+        .collect();
+    let keyword = |w: &str| {
+        matches!(
+            w.to_ascii_uppercase().as_str(),
+            "WHERE" | "ON" | "JOIN" | "LEFT" | "INNER" | "ORDER" | "GROUP" | "LIMIT" | "AS"
+        )
+    };
+    let mut out = HashMap::new();
+    for (i, w) in words.iter().enumerate() {
+        if matches!(w.to_ascii_uppercase().as_str(), "FROM" | "JOIN") {
+            if let Some(table) = words.get(i + 1) {
+                out.insert(table.clone(), table.clone());
+                if let Some(alias) = words.get(i + 2).filter(|a| !keyword(a)) {
+                    out.insert(alias.clone(), table.clone());
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The plan's lines that scan a growing table.
+async fn full_scans(pool: &SqlitePool, sql: &str) -> Vec<String> {
+    let rows: Vec<(i64, i64, i64, String)> = sqlx::query_as(&format!("EXPLAIN QUERY PLAN {sql}"))
+        .fetch_all(pool)
+        .await
+        .unwrap_or_else(|e| panic!("EXPLAIN failed ({e}) for\n{sql}"));
+    let names = aliases(sql);
+    rows.into_iter()
+        .map(|(_, _, _, detail)| detail)
+        .filter(|d| {
+            d.strip_prefix("SCAN ")
+                .and_then(|rest| rest.split_whitespace().next())
+                .and_then(|alias| names.get(alias))
+                .is_some_and(|t| GROWING.contains(&t.as_str()))
+        })
+        .collect()
+}
+
+fn statements() -> Vec<(String, String)> {
+    use server::grading::db as g;
+    let mut v = Vec::new();
+    for (who, vis) in [
+        ("admin", Visible::All),
+        ("student", Visible::Own(1)),
+        ("instructor", Visible::Teaching(1)),
+    ] {
+        for by_status in [false, true] {
+            v.push((
+                format!("jobs list, {who}, status filter {by_status}"),
+                list_sql(vis, by_status),
+            ));
+        }
+    }
+    for one in [false, true] {
+        v.push((format!("attempts, one student {one}"), g::attempts_sql(one)));
+        v.push((
+            format!("gradebook, one student {one}"),
+            g::gradebook_sql(one),
+        ));
+    }
+    v.push(("attempt of a job".into(), g::attempt_of_job_sql()));
+    v.push(("current grades".into(), g::current_grades_sql(3)));
+    v.push(("grade history".into(), g::grade_history_sql(3)));
+    v.push(("students of a course".into(), g::STUDENTS_SQL.into()));
+    v.push(("courses of a student".into(), g::COURSES_OF_SQL.into()));
+    v.push(("users, admin".into(), server::users::LIST_ALL_SQL.into()));
+    v.push((
+        "users, instructor".into(),
+        server::users::LIST_TEACHING_SQL.into(),
+    ));
+    v.push(("courses".into(), server::courses::LIST_SQL.into()));
+    v.push(("course members".into(), server::courses::MEMBERS_SQL.into()));
+    v.push(("teaches".into(), server::courses::TEACHES_SQL.into()));
+    v
+}
+
+#[tokio::test]
+async fn every_list_query_uses_an_index() {
+    let dir = tempfile::tempdir().unwrap();
+    let pool = server::db::open(&dir.path().join("plans.db"))
+        .await
+        .unwrap();
+    // The check itself catches a scan: the job list's former filter read every job.
+    let former = "SELECT j.id FROM jobs j WHERE (?1 IS NULL OR j.owner_id = ?1 OR j.owner_id IN (
+        SELECT m.user_id FROM course_members m JOIN courses c ON c.id = m.course_id WHERE c.instructor_id = ?1))
+        ORDER BY j.id DESC LIMIT ?2";
+    assert!(
+        !full_scans(&pool, former).await.is_empty(),
+        "the plan check missed the former job list's scan"
+    );
+    let mut bad = Vec::new();
+    for (name, sql) in statements() {
+        let scans = full_scans(&pool, &sql).await;
+        if !scans.is_empty() {
+            bad.push(format!("{name}: {scans:?}"));
+        }
+    }
+    assert!(bad.is_empty(), "full scans:\n{}", bad.join("\n"));
+}
