@@ -256,7 +256,8 @@ async fn add_user(
 
 /// Accounts, a course, tokens: straight into the database.
 async fn seed_accounts(pool: &SqlitePool, n: usize) -> anyhow::Result<Ids> {
-    let hash = crate::auth::hash_password(PASSWORD).map_err(|e| anyhow::anyhow!(e.reason))?;
+    let hash = crate::lab::accounts::credentials::hash_password(PASSWORD)
+        .map_err(|e| anyhow::anyhow!(e.reason))?;
     let now = crate::db::now();
     let mut tx = pool.begin().await?;
     let admin = add_user(&mut tx, "root", "admin", &hash, &now).await?;
@@ -297,7 +298,7 @@ async fn seed_accounts(pool: &SqlitePool, n: usize) -> anyhow::Result<Ids> {
             "INSERT INTO credentials (user_id, kind, secret_sha256, label, created_at) VALUES (?, 'token', ?, 'bench', ?)",
         )
         .bind(uid)
-        .bind(crate::auth::sha256_hex(&secret))
+        .bind(crate::lab::accounts::credentials::sha256_hex(&secret))
         .bind(&now)
         .execute(&mut *tx)
         .await?;
@@ -708,17 +709,17 @@ fn mb(b: u64) -> f64 {
 /// deflated.
 async fn storage(pool: &SqlitePool, job: i64) -> anyhow::Result<Value> {
     let (csv, duration, rate) = {
-        let rec = crate::jobs::store::recording(pool, job)
+        let rec = crate::lab::jobs::store::recording(pool, job)
             .await
             .map_err(|e| anyhow::anyhow!(e.reason))?
             .context("the template has no recording")?;
         (rec.csv_string(), rec.duration(), rec.meta.sample_rate_hz)
     };
     let t0 = Instant::now();
-    let codec = crate::jobs::recording_codec::encode(&csv)?;
+    let codec = crate::lab::jobs::recording_codec::encode(&csv)?;
     let encode_ms = t0.elapsed().as_secs_f64() * 1e3;
     let t0 = Instant::now();
-    let back = crate::jobs::recording_codec::decode(&codec)?;
+    let back = crate::lab::jobs::recording_codec::decode(&codec)?;
     let decode_ms = t0.elapsed().as_secs_f64() * 1e3;
     ensure!(back == csv, "the codec changed the CSV");
     let deflate = {

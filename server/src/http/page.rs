@@ -5,7 +5,7 @@
 //! `X-Next-After: ID`, present only when there is a next page. A cursor is a row
 //! id, so a page never repeats or skips a row when rows are added meanwhile.
 
-use crate::error::{ApiError, ApiResult};
+use crate::lab::error::{ApiError, ApiResult};
 use axum::http::{HeaderName, HeaderValue};
 use axum::response::{IntoResponse, Response};
 use axum::Json;

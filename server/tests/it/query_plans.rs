@@ -3,7 +3,7 @@
 //! `jobs`, `attempts`, `grades` or `course_members` (a `SCAN` of the table, with
 //! or without an index: both read every row).
 
-use server::jobs::store::{list_sql, Visible};
+use server::lab::jobs::store::{list_sql, Visible};
 use sqlx::SqlitePool;
 use std::collections::HashMap;
 
@@ -56,7 +56,7 @@ async fn full_scans(pool: &SqlitePool, sql: &str) -> Vec<String> {
 }
 
 fn statements() -> Vec<(String, String)> {
-    use server::grading::db as g;
+    use server::lab::grading::store as g;
     let mut v = Vec::new();
     for (who, vis) in [
         ("admin", Visible::All),
@@ -82,14 +82,20 @@ fn statements() -> Vec<(String, String)> {
     v.push(("grade history".into(), g::grade_history_sql(3)));
     v.push(("students of a course".into(), g::STUDENTS_SQL.into()));
     v.push(("courses of a student".into(), g::COURSES_OF_SQL.into()));
-    v.push(("users, admin".into(), server::users::LIST_ALL_SQL.into()));
+    v.push((
+        "users, admin".into(),
+        server::lab::accounts::users::LIST_ALL_SQL.into(),
+    ));
     v.push((
         "users, instructor".into(),
-        server::users::LIST_TEACHING_SQL.into(),
+        server::lab::accounts::users::LIST_TEACHING_SQL.into(),
     ));
-    v.push(("courses".into(), server::courses::LIST_SQL.into()));
-    v.push(("course members".into(), server::courses::MEMBERS_SQL.into()));
-    v.push(("teaches".into(), server::courses::TEACHES_SQL.into()));
+    v.push(("courses".into(), server::lab::courses::LIST_SQL.into()));
+    v.push((
+        "course members".into(),
+        server::lab::courses::MEMBERS_SQL.into(),
+    ));
+    v.push(("teaches".into(), server::lab::courses::TEACHES_SQL.into()));
     v
 }
 

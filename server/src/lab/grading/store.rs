@@ -1,0 +1,586 @@
+//! Assignments, attempts and grades in SQLite (migrations/0002_grading.sql).
+
+use super::assignment::Assignment;
+use super::gradebook::{GradedAttempt, Policy};
+use super::score::Score;
+use super::Report;
+use crate::db;
+use crate::lab::error::{ApiError, ApiResult};
+use serde::Serialize;
+use sqlx::SqlitePool;
+
+/// An assignment with its current version's spec.
+#[derive(Debug, Clone)]
+pub struct AssignmentRow {
+    pub id: i64,
+    pub course_id: i64,
+    pub created_by: i64,
+    pub version: i64,
+    pub policy: Policy,
+    pub created_at: String,
+    pub spec: Assignment,
+}
+
+/// One version of an assignment.
+#[derive(Debug, Clone, Serialize, sqlx::FromRow)]
+pub struct VersionRow {
+    pub version: i64,
+    pub created_at: String,
+    pub created_by: String,
+}
+
+fn spec_from(json: &str) -> ApiResult<Assignment> {
+    Assignment::from_json(json).map_err(ApiError::internal)
+}
+
+fn to_json<T: Serialize>(v: &T) -> ApiResult<String> {
+    serde_json::to_string(v).map_err(ApiError::internal)
+}
+
+/// Create an assignment (version 1) in a course.
+pub async fn insert(
+    pool: &SqlitePool,
+    course_id: i64,
+    user_id: i64,
+    spec: &Assignment,
+    policy: Policy,
+) -> ApiResult<i64> {
+    let now = db::now();
+    let mut tx = pool.begin().await?;
+    let id: i64 = sqlx::query_scalar(
+        "INSERT INTO assignments (course_id, created_by, current_version, gradebook, created_at)
+         VALUES (?, ?, 1, ?, ?) RETURNING id",
+    )
+    .bind(course_id)
+    .bind(user_id)
+    .bind(policy.as_str())
+    .bind(&now)
+    .fetch_one(&mut *tx)
+    .await?;
+    sqlx::query(
+        "INSERT INTO assignment_versions (assignment_id, version, spec_json, created_by, created_at)
+         VALUES (?, 1, ?, ?, ?)",
+    )
+    .bind(id)
+    .bind(to_json(spec)?)
+    .bind(user_id)
+    .bind(&now)
+    .execute(&mut *tx)
+    .await?;
+    tx.commit().await?;
+    Ok(id)
+}
+
+/// Add a version (the new current one); returns its number.
+pub async fn add_version(
+    pool: &SqlitePool,
+    id: i64,
+    user_id: i64,
+    spec: &Assignment,
+) -> ApiResult<i64> {
+    let mut tx = pool.begin().await?;
+    let v: i64 = sqlx::query_scalar(
+        "UPDATE assignments SET current_version = current_version + 1 WHERE id = ?
+         RETURNING current_version",
+    )
+    .bind(id)
+    .fetch_one(&mut *tx)
+    .await?;
+    sqlx::query(
+        "INSERT INTO assignment_versions (assignment_id, version, spec_json, created_by, created_at)
+         VALUES (?, ?, ?, ?, ?)",
+    )
+    .bind(id)
+    .bind(v)
+    .bind(to_json(spec)?)
+    .bind(user_id)
+    .bind(db::now())
+    .execute(&mut *tx)
+    .await?;
+    tx.commit().await?;
+    Ok(v)
+}
+
+pub async fn set_policy(pool: &SqlitePool, id: i64, policy: Policy) -> ApiResult<()> {
+    sqlx::query("UPDATE assignments SET gradebook = ? WHERE id = ?")
+        .bind(policy.as_str())
+        .bind(id)
+        .execute(pool)
+        .await?;
+    Ok(())
+}
+
+type Head = (i64, i64, i64, i64, String, String, String);
+
+const HEAD: &str = "SELECT a.id, a.course_id, a.created_by, a.current_version, a.gradebook, a.created_at, v.spec_json
+    FROM assignments a JOIN assignment_versions v
+      ON v.assignment_id = a.id AND v.version = a.current_version";
+
+fn row(h: Head) -> ApiResult<AssignmentRow> {
+    let (id, course_id, created_by, version, policy, created_at, spec) = h;
+    Ok(AssignmentRow {
+        id,
+        course_id,
+        created_by,
+        version,
+        policy: policy.parse().map_err(ApiError::internal)?,
+        created_at,
+        spec: spec_from(&spec)?,
+    })
+}
+
+pub async fn get(pool: &SqlitePool, id: i64) -> ApiResult<Option<AssignmentRow>> {
+    let h: Option<Head> = sqlx::query_as(&format!("{HEAD} WHERE a.id = ?"))
+        .bind(id)
+        .fetch_optional(pool)
+        .await?;
+    h.map(row).transpose()
+}
+
+pub async fn list_for_course(pool: &SqlitePool, course_id: i64) -> ApiResult<Vec<AssignmentRow>> {
+    let hs: Vec<Head> = sqlx::query_as(&format!("{HEAD} WHERE a.course_id = ? ORDER BY a.id"))
+        .bind(course_id)
+        .fetch_all(pool)
+        .await?;
+    hs.into_iter().map(row).collect()
+}
+
+pub async fn versions(pool: &SqlitePool, id: i64) -> ApiResult<Vec<VersionRow>> {
+    Ok(sqlx::query_as(
+        "SELECT v.version, v.created_at, u.name AS created_by FROM assignment_versions v
+         JOIN users u ON u.id = v.created_by WHERE v.assignment_id = ? ORDER BY v.version",
+    )
+    .bind(id)
+    .fetch_all(pool)
+    .await?)
+}
+
+pub async fn spec_at(pool: &SqlitePool, id: i64, version: i64) -> ApiResult<Assignment> {
+    let s: String = sqlx::query_scalar(
+        "SELECT spec_json FROM assignment_versions WHERE assignment_id = ? AND version = ?",
+    )
+    .bind(id)
+    .bind(version)
+    .fetch_one(pool)
+    .await?;
+    spec_from(&s)
+}
+
+/// Why an attempt was refused.
+pub enum Reserve {
+    Reserved { attempt_id: i64, number: i64 },
+    OverLimit { used: i64 },
+}
+
+/// Reserve the student's next attempt, unless `limit` attempts are used. An attempt
+/// whose job was interrupted (server restart, rig offline) is not the student's
+/// doing and does not count. Check and insert are one statement, and the number is
+/// unique per student, so concurrent submissions cannot exceed the limit.
+pub async fn reserve_attempt(
+    pool: &SqlitePool,
+    assignment_id: i64,
+    student_id: i64,
+    limit: Option<u32>,
+) -> ApiResult<Reserve> {
+    const USED: &str = "SELECT COUNT(*) FROM attempts t LEFT JOIN jobs j ON j.id = t.job_id
+        WHERE t.assignment_id = ?1 AND t.student_id = ?2
+          AND (j.status IS NULL OR j.status != 'interrupted')";
+    let lim = limit.map_or(i64::MAX, i64::from);
+    let r = sqlx::query_as::<_, (i64, i64)>(&format!(
+        "INSERT INTO attempts (assignment_id, student_id, number, submitted_at)
+         SELECT ?1, ?2, COALESCE((SELECT MAX(number) FROM attempts WHERE assignment_id = ?1 AND student_id = ?2), 0) + 1, ?4
+         WHERE ({USED}) < ?3
+         RETURNING id, number"
+    ))
+    .bind(assignment_id)
+    .bind(student_id)
+    .bind(lim)
+    .bind(db::now())
+    .fetch_optional(pool)
+    .await;
+    match r {
+        Ok(Some((attempt_id, number))) => Ok(Reserve::Reserved { attempt_id, number }),
+        Ok(None) => {
+            let used: i64 = sqlx::query_scalar(USED)
+                .bind(assignment_id)
+                .bind(student_id)
+                .fetch_one(pool)
+                .await?;
+            Ok(Reserve::OverLimit { used })
+        }
+        // Two submissions raced for the same number: the loser is refused as if
+        // over the limit would be wrong; it answers a conflict to retry.
+        Err(sqlx::Error::Database(e)) if e.is_unique_violation() => Err(ApiError::conflict(
+            "another attempt of yours is being submitted at this moment; try again",
+        )),
+        Err(e) => Err(e.into()),
+    }
+}
+
+pub async fn link_job(pool: &SqlitePool, attempt_id: i64, job_id: i64) -> ApiResult<()> {
+    sqlx::query("UPDATE attempts SET job_id = ? WHERE id = ?")
+        .bind(job_id)
+        .bind(attempt_id)
+        .execute(pool)
+        .await?;
+    Ok(())
+}
+
+pub async fn drop_attempt(pool: &SqlitePool, attempt_id: i64) -> ApiResult<()> {
+    sqlx::query("DELETE FROM attempts WHERE id = ? AND job_id IS NULL")
+        .bind(attempt_id)
+        .execute(pool)
+        .await?;
+    Ok(())
+}
+
+/// Every attempt of an assignment whose job has ended (for re-grading).
+pub async fn finished(pool: &SqlitePool, assignment_id: i64) -> ApiResult<Vec<i64>> {
+    Ok(sqlx::query_scalar(
+        "SELECT t.id FROM attempts t JOIN jobs j ON j.id = t.job_id
+         WHERE t.assignment_id = ? AND j.status IN ('done', 'failed', 'cancelled', 'interrupted')
+         ORDER BY t.id",
+    )
+    .bind(assignment_id)
+    .fetch_all(pool)
+    .await?)
+}
+
+/// What grading an attempt produced.
+pub struct NewGrade {
+    pub version: i64,
+    pub report: Option<Report>,
+    pub error: Option<String>,
+    pub note: Option<String>,
+}
+
+/// Store a grade. With `first`, only if the attempt has none yet (the automatic
+/// grading on finish and the catch-up may meet); returns whether a row was added.
+pub async fn insert_grade(
+    pool: &SqlitePool,
+    attempt_id: i64,
+    g: NewGrade,
+    first: bool,
+) -> ApiResult<bool> {
+    let (total, metrics, score) = match &g.report {
+        Some(r) => (
+            r.score.as_ref().map(|s| s.total),
+            Some(to_json(&r.metrics)?),
+            r.score.as_ref().map(to_json).transpose()?,
+        ),
+        None => (None, None, None),
+    };
+    let mut tx = pool.begin().await?;
+    let id: Option<i64> = sqlx::query_scalar(
+        "INSERT INTO grades (attempt_id, version, total, metrics_json, score_json, error, note, graded_at)
+         SELECT ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8
+         WHERE ?9 = 0 OR NOT EXISTS (SELECT 1 FROM grades WHERE attempt_id = ?1)
+         RETURNING id",
+    )
+    .bind(attempt_id)
+    .bind(g.version)
+    .bind(total)
+    .bind(metrics)
+    .bind(score)
+    .bind(g.error)
+    .bind(g.note)
+    .bind(db::now())
+    .bind(first)
+    .fetch_optional(&mut *tx)
+    .await?;
+    // The attempt points at its current grade, so that reads take one row.
+    if let Some(id) = id {
+        sqlx::query("UPDATE attempts SET grade_id = ? WHERE id = ?")
+            .bind(id)
+            .bind(attempt_id)
+            .execute(&mut *tx)
+            .await?;
+    }
+    tx.commit().await?;
+    Ok(id.is_some())
+}
+
+/// An attempt with its job's status.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct AttemptRow {
+    pub id: i64,
+    pub assignment_id: i64,
+    pub student_id: i64,
+    pub student: String,
+    pub number: i64,
+    pub job_id: Option<i64>,
+    pub job_status: Option<String>,
+    pub submitted_at: String,
+}
+
+const ATTEMPTS: &str =
+    "SELECT t.id, t.assignment_id, t.student_id, u.name AS student, t.number, t.job_id,
+    j.status AS job_status, t.submitted_at
+    FROM attempts t JOIN users u ON u.id = t.student_id LEFT JOIN jobs j ON j.id = t.job_id";
+
+pub async fn attempt(pool: &SqlitePool, id: i64) -> ApiResult<Option<AttemptRow>> {
+    Ok(sqlx::query_as(&format!("{ATTEMPTS} WHERE t.id = ?"))
+        .bind(id)
+        .fetch_optional(pool)
+        .await?)
+}
+
+/// A page of an assignment's attempts, of one student or all, in submission order:
+/// those after attempt `after`, at most `limit`.
+pub async fn attempts(
+    pool: &SqlitePool,
+    assignment_id: i64,
+    student: Option<i64>,
+    after: i64,
+    limit: i64,
+) -> ApiResult<Vec<AttemptRow>> {
+    Ok(sqlx::query_as(&attempts_sql(student.is_some()))
+        .bind(assignment_id)
+        .bind(after)
+        .bind(limit)
+        .bind(student)
+        .fetch_all(pool)
+        .await?)
+}
+
+/// The statement of `attempts` (?1 assignment, ?2 after, ?3 limit, ?4 student).
+pub fn attempts_sql(one_student: bool) -> String {
+    let filter = if one_student {
+        "t.student_id = ?4 AND t.assignment_id = ?1"
+    } else {
+        "t.assignment_id = ?1"
+    };
+    format!("{ATTEMPTS} WHERE {filter} AND t.id > ?2 ORDER BY t.id LIMIT ?3")
+}
+
+/// The attempts (ids) whose job has not been graded yet, with their job: what the
+/// grader has to do at start-up (a restart loses the grading tasks).
+pub async fn pending(pool: &SqlitePool) -> ApiResult<Vec<(i64, i64)>> {
+    Ok(sqlx::query_as(
+        "SELECT t.id, t.job_id FROM attempts t WHERE t.grade_id IS NULL AND t.job_id IS NOT NULL ORDER BY t.id",
+    )
+    .fetch_all(pool)
+    .await?)
+}
+
+/// A stored grade.
+#[derive(Debug, Clone, Serialize)]
+pub struct GradeRow {
+    pub id: i64,
+    pub version: i64,
+    pub total: Option<f64>,
+    pub metrics: Option<serde_json::Value>,
+    pub score: Option<Score>,
+    pub error: Option<String>,
+    pub note: Option<String>,
+    pub graded_at: String,
+}
+
+type GradeTuple = (
+    i64,
+    i64,
+    Option<f64>,
+    Option<String>,
+    Option<String>,
+    Option<String>,
+    Option<String>,
+    String,
+);
+
+/// (attempt id, then a `GradeTuple`).
+type CurrentTuple = (
+    i64,
+    i64,
+    i64,
+    Option<f64>,
+    Option<String>,
+    Option<String>,
+    Option<String>,
+    Option<String>,
+    String,
+);
+
+/// (attempt id, grade id, version, total, error, graded_at).
+type HistoryTuple = (i64, i64, i64, Option<f64>, Option<String>, String);
+
+/// Every grade of an attempt, oldest first (the last is current).
+pub async fn grades(pool: &SqlitePool, attempt_id: i64) -> ApiResult<Vec<GradeRow>> {
+    let rows: Vec<GradeTuple> = sqlx::query_as(
+        "SELECT id, version, total, metrics_json, score_json, error, note, graded_at
+         FROM grades WHERE attempt_id = ? ORDER BY id",
+    )
+    .bind(attempt_id)
+    .fetch_all(pool)
+    .await?;
+    rows.into_iter().map(grade_row).collect()
+}
+
+/// The current grade of each of these attempts (by attempt id), one query.
+pub async fn current_grades(
+    pool: &SqlitePool,
+    attempt_ids: &[i64],
+) -> ApiResult<std::collections::HashMap<i64, GradeRow>> {
+    let mut out = std::collections::HashMap::with_capacity(attempt_ids.len());
+    if attempt_ids.is_empty() {
+        return Ok(out);
+    }
+    let sql = current_grades_sql(attempt_ids.len());
+    let mut q = sqlx::query_as(&sql);
+    for id in attempt_ids {
+        q = q.bind(*id);
+    }
+    let rows: Vec<CurrentTuple> = q.fetch_all(pool).await?;
+    for (t, id, version, total, m, s, error, note, graded_at) in rows {
+        out.insert(
+            t,
+            grade_row((id, version, total, m, s, error, note, graded_at))?,
+        );
+    }
+    Ok(out)
+}
+
+/// The grading history of each of these attempts (by attempt id), oldest first,
+/// as summaries: `{id, version, total, error, graded_at}`. One query.
+pub async fn grade_history(
+    pool: &SqlitePool,
+    attempt_ids: &[i64],
+) -> ApiResult<std::collections::HashMap<i64, Vec<serde_json::Value>>> {
+    let mut out: std::collections::HashMap<i64, Vec<serde_json::Value>> = Default::default();
+    if attempt_ids.is_empty() {
+        return Ok(out);
+    }
+    let sql = grade_history_sql(attempt_ids.len());
+    let mut q = sqlx::query_as(&sql);
+    for id in attempt_ids {
+        q = q.bind(*id);
+    }
+    let rows: Vec<HistoryTuple> = q.fetch_all(pool).await?;
+    for (t, id, version, total, error, graded_at) in rows {
+        out.entry(t).or_default().push(serde_json::json!({
+            "id": id, "version": version, "total": total, "error": error, "graded_at": graded_at,
+        }));
+    }
+    Ok(out)
+}
+
+/// The statement of `attempt_of_job` (?1 job, ?2 assignment, ?3 student or null).
+pub fn attempt_of_job_sql() -> String {
+    format!("{ATTEMPTS} WHERE t.job_id = ?1 AND t.assignment_id = ?2 AND (?3 IS NULL OR t.student_id = ?3)")
+}
+
+/// The attempt of an assignment that ran a job (of one student, or anyone's).
+pub async fn attempt_of_job(
+    pool: &SqlitePool,
+    assignment_id: i64,
+    job_id: i64,
+    student: Option<i64>,
+) -> ApiResult<Vec<AttemptRow>> {
+    Ok(sqlx::query_as(&attempt_of_job_sql())
+        .bind(job_id)
+        .bind(assignment_id)
+        .bind(student)
+        .fetch_all(pool)
+        .await?)
+}
+
+/// `?1, ?2, ..., ?n`.
+fn placeholders(n: usize) -> String {
+    (1..=n)
+        .map(|i| format!("?{i}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The statement of `current_grades` for `n` attempts.
+pub fn current_grades_sql(n: usize) -> String {
+    format!(
+        "SELECT t.id, g.id, g.version, g.total, g.metrics_json, g.score_json, g.error, g.note, g.graded_at
+         FROM attempts t JOIN grades g ON g.id = t.grade_id WHERE t.id IN ({})",
+        placeholders(n)
+    )
+}
+
+/// The statement of `grade_history` for `n` attempts.
+pub fn grade_history_sql(n: usize) -> String {
+    format!(
+        "SELECT attempt_id, id, version, total, error, graded_at FROM grades
+         WHERE attempt_id IN ({}) ORDER BY attempt_id, id",
+        placeholders(n)
+    )
+}
+
+fn grade_row(t: GradeTuple) -> ApiResult<GradeRow> {
+    let (id, version, total, m, s, error, note, graded_at) = t;
+    Ok(GradeRow {
+        id,
+        version,
+        total,
+        metrics: m
+            .map(|m| serde_json::from_str(&m))
+            .transpose()
+            .map_err(ApiError::internal)?,
+        score: s
+            .map(|s| serde_json::from_str(&s))
+            .transpose()
+            .map_err(ApiError::internal)?,
+        error,
+        note,
+        graded_at,
+    })
+}
+
+/// The current grade of each attempt of an assignment, for the gradebook.
+pub async fn gradebook_attempts(
+    pool: &SqlitePool,
+    assignment_id: i64,
+    student: Option<i64>,
+) -> ApiResult<Vec<GradedAttempt>> {
+    Ok(
+        sqlx::query_as::<_, GradedAttempt>(&gradebook_sql(student.is_some()))
+            .bind(assignment_id)
+            .bind(student)
+            .fetch_all(pool)
+            .await?,
+    )
+}
+
+/// The statement of `gradebook_attempts` (?1 assignment, ?2 student): one row per
+/// attempt, its current grade joined through `grade_id`.
+pub fn gradebook_sql(one_student: bool) -> String {
+    let filter = if one_student {
+        "t.student_id = ?2 AND t.assignment_id = ?1"
+    } else {
+        "t.assignment_id = ?1"
+    };
+    format!(
+        "SELECT t.student_id, t.number, t.job_id, g.total, g.version, g.graded_at
+         FROM attempts t LEFT JOIN grades g ON g.id = t.grade_id
+         WHERE {filter} ORDER BY t.id"
+    )
+}
+
+/// The statement of `students`.
+pub const STUDENTS_SQL: &str =
+    "SELECT u.id, u.name FROM course_members m JOIN users u ON u.id = m.user_id
+    WHERE m.course_id = ? AND u.role = 'student' ORDER BY u.name";
+
+/// The students of a course (id, name), by name.
+pub async fn students(pool: &SqlitePool, course_id: i64) -> ApiResult<Vec<(i64, String)>> {
+    Ok(sqlx::query_as(STUDENTS_SQL)
+        .bind(course_id)
+        .fetch_all(pool)
+        .await?)
+}
+
+/// The statement of `courses_of`.
+pub const COURSES_OF_SQL: &str =
+    "SELECT c.id, c.instructor_id FROM course_members m JOIN courses c ON c.id = m.course_id
+    WHERE m.user_id = ? ORDER BY c.id";
+
+/// The courses a student is in (ids).
+pub async fn courses_of(pool: &SqlitePool, student_id: i64) -> ApiResult<Vec<(i64, i64)>> {
+    Ok(sqlx::query_as(COURSES_OF_SQL)
+        .bind(student_id)
+        .fetch_all(pool)
+        .await?)
+}
