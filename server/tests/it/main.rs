@@ -19,5 +19,6 @@ mod grading_assignment;
 mod grading_cli;
 mod grading_metrics;
 mod grading_paper;
+mod openapi_document;
 mod query_plans;
 mod scale_api;

@@ -1,34 +1,26 @@
 // Students and courses: create courses, add students one by one or from a
 // CSV roster (header name,password).
 
-import { allPages, api, apiPage, type Me } from "../api";
+import { allPages, api, type Course, type CourseItem, type RosterResult, type User } from "../api";
 import type { Ctx } from "../main";
-import { field, h, select, showError, showOk, statusBox, table } from "../ui";
-
-interface Course {
-  id: number;
-  name: string;
-  instructor?: { id: number; name: string };
-  /** How many are enrolled (the list counts them; `GET /api/courses/{id}/members` names them). */
-  member_count?: number;
-}
+import { field, h, select, showError, showOk, statusBox, table, handler } from "../ui";
 
 export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
   const status = statusBox();
   const coursesBox = h("div", {});
   const usersBox = h("div", {});
-  let courses: Course[] = [];
+  let courses: CourseItem[] = [];
 
   const courseSel = select("course", []);
   const rosterCourse = select("roster-course", []);
   const refresh = async () => {
     try {
-      courses = await allPages<Course>("/api/courses");
+      courses = await allPages<CourseItem>("/api/courses");
       coursesBox.replaceChildren(
         courses.length
           ? table(
               ["Course", "Instructor", "Students"],
-              courses.map((c) => [c.name, c.instructor?.name ?? "—", c.member_count ? String(c.member_count) : "none yet"]),
+              courses.map((c) => [c.name, c.instructor.name, c.member_count ? String(c.member_count) : "none yet"]),
             )
           : h("p", {}, "No courses yet."),
       );
@@ -38,26 +30,8 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
         if (keep) s.value = keep;
         else if (courses.length) s.value = String(courses[courses.length - 1].id);
       }
-      // A page of accounts at a time, the next one on request.
-      const first = await apiPage<Me>("/api/users");
-      const users = [...first.items];
-      let next = first.next;
-      const more = h("button", { type: "button", class: "secondary" }, "Show more accounts");
-      const render = () => {
-        usersBox.replaceChildren(table(["Name", "Role"], users.map((u) => [u.name, u.role])));
-        if (next !== null) usersBox.append(more);
-      };
-      more.addEventListener("click", async () => {
-        try {
-          const p = await apiPage<Me>("/api/users", next);
-          users.push(...p.items);
-          next = p.next;
-          render();
-        } catch (e) {
-          showError(status, e);
-        }
-      });
-      render();
+      const users = await allPages<User>("/api/users");
+      usersBox.replaceChildren(table(["Name", "Role"], users.map((u) => [u.name, u.role])));
     } catch (e) {
       showError(status, e);
     }
@@ -66,7 +40,7 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
   // New course.
   const cname = h("input", { name: "course-name", required: true });
   const courseForm = h("form", { class: "card" }, h("h2", {}, "New course"), field("Course name", cname), h("button", { type: "submit" }, "Create course"));
-  courseForm.addEventListener("submit", async (e) => {
+  courseForm.addEventListener("submit", handler(async (e) => {
     e.preventDefault();
     try {
       const c = await api<Course>("POST", "/api/courses", { name: cname.value.trim() });
@@ -77,7 +51,7 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
     } catch (err) {
       showError(status, err);
     }
-  });
+  }));
 
   // New student, optionally enrolled in a course.
   const sname = h("input", { name: "student-name", required: true, autocomplete: "off", pattern: "[A-Za-z0-9._-]{1,64}" });
@@ -93,10 +67,10 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
     field("Enrol in course", courseSel),
     h("button", { type: "submit" }, "Add"),
   );
-  studentForm.addEventListener("submit", async (e) => {
+  studentForm.addEventListener("submit", handler(async (e) => {
     e.preventDefault();
     try {
-      const u = await api<Me>("POST", "/api/users", { name: sname.value.trim(), password: spass.value, role: roleSel.value });
+      const u = await api<User>("POST", "/api/users", { name: sname.value.trim(), password: spass.value, role: roleSel.value });
       if (courseSel.value) await api("POST", `/api/courses/${courseSel.value}/members`, { user: u.name });
       showOk(status, `${u.name} added${courseSel.value ? " and enrolled" : ""}.`);
       sname.value = spass.value = "";
@@ -104,15 +78,15 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
     } catch (err) {
       showError(status, err);
     }
-  });
+  }));
 
   // Roster import: a CSV file or pasted text.
   const rosterText = h("textarea", { name: "roster", rows: "5", placeholder: "name,password\nbob,a-long-password\n…" });
   const rosterFile = h("input", { type: "file", accept: ".csv,text/csv", name: "roster-file" });
-  rosterFile.addEventListener("change", async () => {
+  rosterFile.addEventListener("change", handler(async () => {
     const f = rosterFile.files?.[0];
     if (f) rosterText.value = await f.text();
-  });
+  }));
   const rosterForm = h(
     "form",
     { class: "card" },
@@ -122,20 +96,20 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
     field("…or paste the CSV (header name,password)", rosterText),
     h("button", { type: "submit" }, "Import"),
   );
-  rosterForm.addEventListener("submit", async (e) => {
+  rosterForm.addEventListener("submit", handler(async (e) => {
     e.preventDefault();
     try {
       if (!rosterCourse.value) throw new Error("Choose the course the roster is for.");
-      const res = await api<{ created?: string[]; enrolled?: string[] }>("POST", `/api/courses/${rosterCourse.value}/roster`, undefined, {
+      const res = await api<RosterResult>("POST", `/api/courses/${rosterCourse.value}/roster`, undefined, {
         text: rosterText.value,
         contentType: "text/csv",
       });
-      showOk(status, `Roster imported: ${res.created?.length ?? 0} new students, ${res.enrolled?.length ?? 0} enrolled.`);
+      showOk(status, `Roster imported: ${res.created.length} new students, ${res.enrolled.length} enrolled.`);
       await refresh();
     } catch (err) {
       showError(status, err);
     }
-  });
+  }));
 
   root.append(
     h("h1", {}, "Students and courses"),
