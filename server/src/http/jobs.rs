@@ -4,7 +4,9 @@
 use crate::http::state::AppState;
 use crate::lab::accounts::{CurrentUser, Role};
 use crate::lab::error::{ApiError, ApiResult};
-use crate::lab::jobs::{self, access, design, precheck, runner, store, submission, view};
+use crate::lab::jobs::{
+    self, access, design, precheck, runner, store, submission, view, JobStatus,
+};
 use axum::extract::{Path, Query, State};
 use axum::http::header::{CONTENT_TYPE, LOCATION};
 use axum::http::{HeaderMap, HeaderValue, StatusCode};
@@ -104,29 +106,19 @@ pub async fn list(
     user: CurrentUser,
     Query(q): Query<ListQuery>,
 ) -> ApiResult<Response> {
-    const STATUSES: [&str; 6] = [
-        "queued",
-        "running",
-        "done",
-        "failed",
-        "cancelled",
-        "interrupted",
-    ];
-    if let Some(s) = &q.status {
-        if !STATUSES.contains(&s.as_str()) {
-            return Err(ApiError::validation(
-                "status",
-                format!("one of {}", STATUSES.join(", ")),
-            ));
-        }
-    }
+    let status = q
+        .status
+        .as_deref()
+        .map(str::parse::<JobStatus>)
+        .transpose()
+        .map_err(|e| ApiError::validation("status", e))?;
     let page = crate::http::page::Page::parse(q.after.as_deref(), q.limit.as_deref(), 100, 1000)?;
     let who = match user.role {
         Role::Admin => store::Visible::All,
         Role::Instructor => store::Visible::Teaching(user.id),
         Role::Student => store::Visible::Own(user.id),
     };
-    let mut rows = store::list(&st.db, who, q.status.as_deref(), page.after, page.fetch()).await?;
+    let mut rows = store::list(&st.db, who, status, page.after, page.fetch()).await?;
     let next = page.cut(&mut rows, |r| r.id);
     let mut out = Vec::with_capacity(rows.len());
     for r in &rows {
