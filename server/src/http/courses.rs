@@ -1,12 +1,15 @@
 //! Courses over HTTP (docs/api.md, "Courses").
 
 use crate::http::error::parse_json;
+use crate::http::page::Page;
 use crate::http::state::AppState;
+use crate::lab::accounts::users::User;
 use crate::lab::accounts::{CurrentUser, Role};
-use crate::lab::courses::{self, Course, RosterResult};
-use crate::lab::error::ApiResult;
-use axum::extract::{Path, State};
+use crate::lab::courses::{self, Course, CourseItem, RosterResult};
+use crate::lab::error::{ApiError, ApiResult};
+use axum::extract::{Path, Query, State};
 use axum::http::StatusCode;
+use axum::response::Response;
 use axum::Json;
 use serde::Deserialize;
 
@@ -32,10 +35,46 @@ pub async fn create(
     ))
 }
 
-/// `GET /api/courses`
-#[utoipa::path(get, path = "/api/courses", responses((status = 200, body = [Course])))]
-pub async fn list(State(st): State<AppState>, user: CurrentUser) -> ApiResult<Json<Vec<Course>>> {
-    Ok(Json(courses::list_visible(&st.db, &user).await?))
+#[derive(Deserialize)]
+pub struct PageQuery {
+    pub after: Option<String>,
+    pub limit: Option<String>,
+}
+
+/// `GET /api/courses?after=ID&limit=N`: the courses the caller sees (teaches, is in;
+/// all for an admin), by id, a page at a time (docs/api.md, "Pages").
+#[utoipa::path(get, path = "/api/courses", responses((status = 200, body = [CourseItem])))]
+pub async fn list(
+    State(st): State<AppState>,
+    user: CurrentUser,
+    Query(q): Query<PageQuery>,
+) -> ApiResult<Response> {
+    let page = Page::parse(q.after.as_deref(), q.limit.as_deref(), 100, 500)?;
+    let mut rows =
+        courses::list_visible(&st.db, &user, page.after.unwrap_or(0), page.fetch()).await?;
+    let next = page.cut(&mut rows, |c| c.id);
+    Ok(page.respond(rows, next, "/api/courses", ""))
+}
+
+/// `GET /api/courses/{id}/members?after=ID&limit=N`: by user id, a page at a time.
+#[utoipa::path(get, path = "/api/courses/{id}/members", responses((status = 200, body = [User]), (status = 404)))]
+pub async fn members(
+    State(st): State<AppState>,
+    user: CurrentUser,
+    Path(id): Path<i64>,
+    Query(q): Query<PageQuery>,
+) -> ApiResult<Response> {
+    let page = Page::parse(q.after.as_deref(), q.limit.as_deref(), 200, 1000)?;
+    let (instructor, _) = courses::course_head(&st.db, id).await?;
+    if !(user.is_admin()
+        || instructor == user.id
+        || courses::is_member(&st.db, id, user.id).await?)
+    {
+        return Err(ApiError::not_found("course"));
+    }
+    let mut rows = courses::members(&st.db, id, page.after.unwrap_or(0), page.fetch()).await?;
+    let next = page.cut(&mut rows, |u| u.id);
+    Ok(page.respond(rows, next, &format!("/api/courses/{id}/members"), ""))
 }
 
 /// `GET /api/courses/{id}`

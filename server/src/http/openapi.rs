@@ -22,6 +22,7 @@ use utoipa::{Modify, OpenApi};
         crate::http::courses::list,
         crate::http::courses::get,
         crate::http::courses::add_member,
+        crate::http::courses::members,
         crate::http::courses::import_roster,
         crate::http::rigs::list,
         crate::http::rigs::patch,

@@ -109,14 +109,11 @@ pub async fn may_see_work_of(db: &SqlitePool, user: &CurrentUser, owner: i64) ->
 
 /// True if `instructor` teaches a course that `student` is in.
 pub async fn teaches(db: &SqlitePool, instructor: i64, student: i64) -> ApiResult<bool> {
-    let n: i64 = sqlx::query_scalar(
-        "SELECT COUNT(*) FROM course_members m JOIN courses c ON c.id = m.course_id
-         WHERE c.instructor_id = ? AND m.user_id = ?",
-    )
-    .bind(instructor)
-    .bind(student)
-    .fetch_one(db)
-    .await?;
+    let n: i64 = sqlx::query_scalar(TEACHES_SQL)
+        .bind(instructor)
+        .bind(student)
+        .fetch_one(db)
+        .await?;
     Ok(n > 0)
 }
 
@@ -147,22 +144,80 @@ pub async fn create(db: &SqlitePool, instructor: i64, name: &str) -> ApiResult<i
     Ok(id)
 }
 
-/// The courses `user` sees: all for an admin, else those they teach or are in.
-pub async fn list_visible(db: &SqlitePool, user: &CurrentUser) -> ApiResult<Vec<Course>> {
-    let ids: Vec<i64> = sqlx::query_scalar(
-        "SELECT c.id FROM courses c WHERE ?2 OR c.instructor_id = ?1
-            OR EXISTS (SELECT 1 FROM course_members m WHERE m.course_id = c.id AND m.user_id = ?1)
-         ORDER BY c.id",
-    )
-    .bind(user.id)
-    .bind(user.is_admin())
-    .fetch_all(db)
-    .await?;
-    let mut out = Vec::with_capacity(ids.len());
-    for id in ids {
-        out.push(course_json(db, id).await?);
+/// A course in a list: its members counted, not embedded (`GET /api/courses/{id}`
+/// and `GET /api/courses/{id}/members` list them).
+#[derive(Debug, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+pub struct CourseItem {
+    pub id: i64,
+    pub name: String,
+    #[sqlx(flatten)]
+    pub instructor: UserRef,
+    pub member_count: i64,
+}
+
+impl<'r> sqlx::FromRow<'r, sqlx::sqlite::SqliteRow> for UserRef {
+    fn from_row(row: &'r sqlx::sqlite::SqliteRow) -> Result<Self, sqlx::Error> {
+        use sqlx::Row;
+        Ok(Self {
+            id: row.try_get("instructor_id")?,
+            name: row.try_get("instructor_name")?,
+        })
     }
-    Ok(out)
+}
+
+/// A page of the courses a user sees (?1 user, ?2 admin, ?3 after, ?4 limit).
+pub const LIST_SQL: &str = "SELECT c.id, c.name, u.id AS instructor_id, u.name AS instructor_name,
+       (SELECT COUNT(*) FROM course_members n WHERE n.course_id = c.id) AS member_count
+    FROM courses c JOIN users u ON u.id = c.instructor_id
+    WHERE c.id > ?3 AND (?2 OR c.instructor_id = ?1
+       OR c.id IN (SELECT m.course_id FROM course_members m WHERE m.user_id = ?1))
+    ORDER BY c.id LIMIT ?4";
+
+/// A page of a course's members (?1 course, ?2 after, ?3 limit).
+pub const MEMBERS_SQL: &str = "SELECT u.id, u.name, u.role, u.created_at FROM course_members m
+    JOIN users u ON u.id = m.user_id
+    WHERE m.course_id = ?1 AND m.user_id > ?2 ORDER BY m.user_id LIMIT ?3";
+
+/// Whether ?1 teaches a course ?2 is in.
+pub const TEACHES_SQL: &str =
+    "SELECT COUNT(*) FROM course_members m JOIN courses c ON c.id = m.course_id
+    WHERE c.instructor_id = ?1 AND m.user_id = ?2";
+
+/// A page of the courses `user` sees (all for an admin, else those they teach or
+/// are in), by id: those after `after`, at most `limit`.
+pub async fn list_visible(
+    db: &SqlitePool,
+    user: &CurrentUser,
+    after: i64,
+    limit: i64,
+) -> ApiResult<Vec<CourseItem>> {
+    Ok(sqlx::query_as(LIST_SQL)
+        .bind(user.id)
+        .bind(user.is_admin())
+        .bind(after)
+        .bind(limit)
+        .fetch_all(db)
+        .await?)
+}
+
+/// A page of a course's members, by user id.
+pub async fn members(db: &SqlitePool, course: i64, after: i64, limit: i64) -> ApiResult<Vec<User>> {
+    Ok(sqlx::query_as(MEMBERS_SQL)
+        .bind(course)
+        .bind(after)
+        .bind(limit)
+        .fetch_all(db)
+        .await?)
+}
+
+/// A course's instructor and name, without its members; 404 if there is none.
+pub async fn course_head(db: &SqlitePool, id: i64) -> ApiResult<(i64, String)> {
+    let row: Option<(i64, String)> =
+        sqlx::query_as("SELECT instructor_id, name FROM courses WHERE id = ?")
+            .bind(id)
+            .fetch_optional(db)
+            .await?;
+    row.ok_or_else(|| ApiError::not_found("course"))
 }
 
 pub async fn enrol(db: &SqlitePool, course: i64, user: i64) -> ApiResult<()> {

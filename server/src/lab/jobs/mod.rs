@@ -8,6 +8,7 @@ pub mod experiment;
 pub mod frames;
 pub mod metrics;
 pub mod precheck;
+pub mod recording_codec;
 pub mod rig_worker;
 pub mod runner;
 pub mod store;
