@@ -92,6 +92,44 @@ export async function api<T = unknown>(method: string, path: string, body?: unkn
   return parsed as T;
 }
 
+/** One page of a list (docs/api.md, "Pages"): its rows and the next page's cursor. */
+export interface Page<T> {
+  items: T[];
+  /** Pass as `after` for the next page; `null` on the last page. */
+  next: number | null;
+}
+
+/** A page of a list: the first, or the one after the cursor `after`. */
+export async function apiPage<T>(path: string, after?: number | null): Promise<Page<T>> {
+  const url = after == null ? path : `${path}${path.includes("?") ? "&" : "?"}after=${after}`;
+  let res: Response;
+  try {
+    res = await fetch(url, { credentials: "same-origin", headers: { Accept: "application/json" } });
+  } catch {
+    throw new ApiError(0, "The lab server cannot be reached. Check your connection and try again.");
+  }
+  const parsed = parseBody(await res.text());
+  if (!res.ok) {
+    const { message, body: err } = errorMessage(res.status, parsed);
+    throw new ApiError(res.status, message, err);
+  }
+  const next = res.headers.get("X-Next-After");
+  return { items: Array.isArray(parsed) ? (parsed as T[]) : [], next: next ? Number(next) : null };
+}
+
+/** Every page of a list that stays short (courses, accounts), up to `maxPages`. */
+export async function allPages<T>(path: string, maxPages = 50): Promise<T[]> {
+  const out: T[] = [];
+  let after: number | null = null;
+  for (let i = 0; i < maxPages; i++) {
+    const p: Page<T> = await apiPage<T>(path, after);
+    out.push(...p.items);
+    if (p.next === null) break;
+    after = p.next;
+  }
+  return out;
+}
+
 export async function apiText(path: string): Promise<string> {
   const res = await fetch(path, { credentials: "same-origin" });
   if (!res.ok) {
@@ -108,6 +146,8 @@ export type Role = Schemas["Role"];
 export type User = Schemas["User"];
 export type UserRef = Schemas["UserRef"];
 export type Course = Schemas["Course"];
+/** A course in `GET /api/courses`: its members counted, not embedded. */
+export type CourseItem = Omit<Course, "members"> & { member_count: number };
 export type Slot = Schemas["Slot"];
 /** `GET /api/rigs`; the document leaves `current_slot` untyped: it is a `Slot`. */
 export type Rig = Omit<Schemas["RigView"], "current_slot"> & { current_slot: Slot | null };

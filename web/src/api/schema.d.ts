@@ -33,7 +33,10 @@ export interface paths {
             path?: never;
             cookie?: never;
         };
-        /** `GET /api/assignments/{id}/attempts` — a student sees their own, the instructor all. */
+        /**
+         * `GET /api/assignments/{id}/attempts?after=ID&limit=N&job_id=J` — a student sees
+         *     their own, the instructor all; in submission order, a page at a time.
+         */
         get: operations["list_attempts"];
         put?: never;
         /**
@@ -109,7 +112,10 @@ export interface paths {
             path?: never;
             cookie?: never;
         };
-        /** `GET /api/courses` */
+        /**
+         * `GET /api/courses?after=ID&limit=N`: the courses the caller sees (teaches, is in;
+         *     all for an admin), by id, a page at a time (docs/api.md, "Pages").
+         */
         get: operations["courses_list"];
         put?: never;
         /** `POST /api/courses` */
@@ -166,7 +172,8 @@ export interface paths {
             path?: never;
             cookie?: never;
         };
-        get?: never;
+        /** `GET /api/courses/{id}/members?after=ID&limit=N`: by user id, a page at a time. */
+        get: operations["members"];
         put?: never;
         /** `POST /api/courses/{id}/members` */
         post: operations["add_member"];
@@ -200,7 +207,10 @@ export interface paths {
             path?: never;
             cookie?: never;
         };
-        /** `GET /api/jobs` */
+        /**
+         * `GET /api/jobs?status=S&after=ID&limit=N`: newest first, a page at a time (the
+         *     next page's cursor in `Link` and `X-Next-After`, docs/api.md "Pages").
+         */
         get: operations["jobs_list"];
         put?: never;
         /** `POST /api/jobs` */
@@ -496,7 +506,7 @@ export interface paths {
             path?: never;
             cookie?: never;
         };
-        /** `GET /api/users` */
+        /** `GET /api/users?after=ID&limit=N`: by id, a page at a time (docs/api.md, "Pages"). */
         get: operations["users_list"];
         put?: never;
         /** `POST /api/users`: instructors create students; admins anyone. */
@@ -516,6 +526,18 @@ export interface components {
             id: number;
             instructor: components["schemas"]["UserRef"];
             members: components["schemas"]["User"][];
+            name: string;
+        };
+        /**
+         * @description A course in a list: its members counted, not embedded (`GET /api/courses/{id}`
+         *     and `GET /api/courses/{id}/members` list them).
+         */
+        CourseItem: {
+            /** Format: int64 */
+            id: number;
+            instructor: components["schemas"]["UserRef"];
+            /** Format: int64 */
+            member_count: number;
             name: string;
         };
         LoginRequest: {
@@ -723,7 +745,14 @@ export interface operations {
     };
     list_attempts: {
         parameters: {
-            query?: never;
+            query?: {
+                /** @description the last attempt id of the previous page */
+                after?: number;
+                /** @description 1 to 200, default 50 */
+                limit?: number;
+                /** @description only the attempt that ran this job */
+                job_id?: number;
+            };
             header?: never;
             path: {
                 id: number;
@@ -732,7 +761,7 @@ export interface operations {
         };
         requestBody?: never;
         responses: {
-            /** @description attempts with their grades */
+            /** @description attempts with their grades; Link / X-Next-After name the next page */
             200: {
                 headers: {
                     [name: string]: unknown;
@@ -908,7 +937,7 @@ export interface operations {
                     [name: string]: unknown;
                 };
                 content: {
-                    "application/json": components["schemas"]["Course"][];
+                    "application/json": components["schemas"]["CourseItem"][];
                 };
             };
         };
@@ -1028,6 +1057,33 @@ export interface operations {
                 content?: never;
             };
             422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+        };
+    };
+    members: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path: {
+                id: number;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["User"][];
+                };
+            };
+            404: {
                 headers: {
                     [name: string]: unknown;
                 };
