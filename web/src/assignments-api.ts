@@ -1,7 +1,7 @@
 // The grading service's API (docs/grading.md): assignments per course,
 // versioned; attempts; grades; the gradebook.
 
-import { api, type Course, type Metrics, type UserRef } from "./api";
+import { allPages, api, type CourseItem, type Metrics, type UserRef } from "./api";
 
 export interface Criterion {
   metric: string;
@@ -116,7 +116,7 @@ export function assignmentName(a: Assignment): string {
 
 /** Every assignment of every course the caller sees. */
 export async function loadAssignments(): Promise<Assignment[]> {
-  const courses = await api<Course[]>("GET", "/api/courses");
+  const courses = await allPages<CourseItem>("/api/courses");
   const per = await Promise.all(courses.map((c) => api<Assignment[]>("GET", `/api/courses/${c.id}/assignments`)));
   return per.flat();
 }
@@ -124,7 +124,8 @@ export async function loadAssignments(): Promise<Assignment[]> {
 /** The attempt that ran this job, if it was one (searching the caller's assignments). */
 export async function attemptOfJob(jobId: number): Promise<{ assignment: Assignment; attempt: Attempt } | null> {
   for (const a of await loadAssignments()) {
-    const atts = await api<Attempt[]>("GET", `/api/assignments/${a.id}/attempts`);
+    // The attempt that ran this job only, not the assignment's whole list.
+    const atts = await api<Attempt[]>("GET", `/api/assignments/${a.id}/attempts?job_id=${jobId}`);
     const att = atts.find((t) => t.job_id === jobId);
     if (att) return { assignment: a, attempt: att };
   }

@@ -1,11 +1,12 @@
 //! Accounts over HTTP: who am I, creating and listing users (docs/api.md, "Accounts").
 
 use crate::http::error::parse_json;
+use crate::http::page::Page;
 use crate::http::state::AppState;
 use crate::lab::accounts::users::{self, User};
 use crate::lab::accounts::{CurrentUser, Role};
 use crate::lab::error::{ApiError, ApiResult};
-use axum::extract::State;
+use axum::extract::{Query, State};
 use axum::http::StatusCode;
 use axum::Json;
 use serde::Deserialize;
@@ -45,9 +46,23 @@ pub async fn create(
     ))
 }
 
-/// `GET /api/users`
+/// `GET /api/users?after=ID&limit=N`: by id, a page at a time (docs/api.md, "Pages").
 #[utoipa::path(get, path = "/api/users", responses((status = 200, body = [User])))]
-pub async fn list(State(st): State<AppState>, user: CurrentUser) -> ApiResult<Json<Vec<User>>> {
+pub async fn list(
+    State(st): State<AppState>,
+    user: CurrentUser,
+    Query(q): Query<PageQuery>,
+) -> ApiResult<axum::response::Response> {
     user.require(Role::Instructor)?;
-    Ok(Json(users::list_visible(&st.db, &user).await?))
+    let page = Page::parse(q.after.as_deref(), q.limit.as_deref(), 200, 1000)?;
+    let mut rows =
+        users::list_visible(&st.db, &user, page.after.unwrap_or(0), page.fetch()).await?;
+    let next = page.cut(&mut rows, |u| u.id);
+    Ok(page.respond(rows, next, "/api/users", ""))
+}
+
+#[derive(Deserialize)]
+pub struct PageQuery {
+    pub after: Option<String>,
+    pub limit: Option<String>,
 }

@@ -20,3 +20,5 @@ mod grading_cli;
 mod grading_metrics;
 mod grading_paper;
 mod openapi_document;
+mod query_plans;
+mod scale_api;

@@ -1,7 +1,7 @@
 // Students and courses: create courses, add students one by one or from a
 // CSV roster (header name,password).
 
-import { api, type Course, type RosterResult, type User } from "../api";
+import { allPages, api, type Course, type CourseItem, type RosterResult, type User } from "../api";
 import type { Ctx } from "../main";
 import { field, h, select, showError, showOk, statusBox, table, handler } from "../ui";
 
@@ -9,18 +9,18 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
   const status = statusBox();
   const coursesBox = h("div", {});
   const usersBox = h("div", {});
-  let courses: Course[] = [];
+  let courses: CourseItem[] = [];
 
   const courseSel = select("course", []);
   const rosterCourse = select("roster-course", []);
   const refresh = async () => {
     try {
-      courses = await api<Course[]>("GET", "/api/courses");
+      courses = await allPages<CourseItem>("/api/courses");
       coursesBox.replaceChildren(
         courses.length
           ? table(
               ["Course", "Instructor", "Students"],
-              courses.map((c) => [c.name, c.instructor.name, c.members.map((m) => m.name).join(", ") || "none yet"]),
+              courses.map((c) => [c.name, c.instructor.name, c.member_count ? String(c.member_count) : "none yet"]),
             )
           : h("p", {}, "No courses yet."),
       );
@@ -30,7 +30,7 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
         if (keep) s.value = keep;
         else if (courses.length) s.value = String(courses[courses.length - 1].id);
       }
-      const users = await api<User[]>("GET", "/api/users");
+      const users = await allPages<User>("/api/users");
       usersBox.replaceChildren(table(["Name", "Role"], users.map((u) => [u.name, u.role])));
     } catch (e) {
       showError(status, e);

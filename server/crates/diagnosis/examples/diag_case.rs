@@ -151,9 +151,7 @@ fn file(path: &str) {
     let stride = (split / opts().points_per_signal.max(1)).max(1);
     let held = split..data.len();
     for &hn in &hs {
-        let h = &diagnosis::horizons::Horizon::new(
-            &data, &nominal, hn, split, stride, setup.opts,
-        );
+        let h = &diagnosis::horizons::Horizon::new(&data, &nominal, hn, split, stride, setup.opts);
         let score = |m: &Model| {
             let p = predict(&data, m, h.method, held.clone(), setup.opts);
             let e = h.rms_per_signal(&data, &p, held.clone());

@@ -90,23 +90,39 @@ pub async fn user_id_by_name(db: &SqlitePool, name: &str) -> ApiResult<Option<(i
         .transpose()
 }
 
-/// The users `user` may list: everyone for an admin; for an instructor, the
-/// students of their courses, students in no course yet, and themself.
-pub async fn list_visible(db: &SqlitePool, user: &CurrentUser) -> ApiResult<Vec<User>> {
+/// An admin's page of users (?1 after, ?2 limit).
+pub const LIST_ALL_SQL: &str =
+    "SELECT id, name, role, created_at FROM users WHERE id > ?1 ORDER BY id LIMIT ?2";
+
+/// An instructor's page of users (?1 instructor, ?2 after, ?3 limit).
+pub const LIST_TEACHING_SQL: &str = "SELECT u.id, u.name, u.role, u.created_at FROM users u
+    WHERE u.id > ?2 AND (u.id = ?1
+       OR u.id IN (SELECT m.user_id FROM courses c JOIN course_members m ON m.course_id = c.id
+                   WHERE c.instructor_id = ?1)
+       OR (u.role = 'student' AND NOT EXISTS (SELECT 1 FROM course_members n WHERE n.user_id = u.id)))
+    ORDER BY u.id LIMIT ?3";
+
+/// A page of the users `user` may list, by id: those after `after`, at most
+/// `limit`. Everyone for an admin; for an instructor, the students of their
+/// courses, students in no course yet, and themself.
+pub async fn list_visible(
+    db: &SqlitePool,
+    user: &CurrentUser,
+    after: i64,
+    limit: i64,
+) -> ApiResult<Vec<User>> {
     Ok(if user.is_admin() {
-        sqlx::query_as("SELECT id, name, role, created_at FROM users ORDER BY id")
+        sqlx::query_as(LIST_ALL_SQL)
+            .bind(after)
+            .bind(limit)
             .fetch_all(db)
             .await?
     } else {
-        sqlx::query_as(
-            "SELECT DISTINCT u.id, u.name, u.role, u.created_at FROM users u
-             LEFT JOIN course_members m ON m.user_id = u.id
-             LEFT JOIN courses c ON c.id = m.course_id
-             WHERE c.instructor_id = ?1 OR u.id = ?1 OR (u.role = 'student' AND m.user_id IS NULL)
-             ORDER BY u.id",
-        )
-        .bind(user.id)
-        .fetch_all(db)
-        .await?
+        sqlx::query_as(LIST_TEACHING_SQL)
+            .bind(user.id)
+            .bind(after)
+            .bind(limit)
+            .fetch_all(db)
+            .await?
     })
 }
