@@ -18,8 +18,14 @@ need() { # need PACKAGE: apt-get install it (one apt-get update per run)
 command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1 || { echo "e2e: installing nodejs and npm (apt-get)" >&2; need nodejs npm; }
 
 scripts/web-build.sh
-cargo build --release -p server --bin cartpole-lab 2>&1 | grep -v '^\s*\(Compiling\|Finished\)' || true
-bin="$root/target/release/cartpole-lab"
+# LAB_BIN: the binary scripts/test.sh's cargo test just built (a separate cargo
+# build resolves the diagnosis crate's features differently and builds it again).
+if [ -n "${LAB_BIN:-}" ]; then
+  bin="$LAB_BIN"
+else
+  cargo build --release -p server --bin cartpole-lab 2>&1 | grep -v '^\s*\(Compiling\|Finished\)' || true
+  bin="$root/target/release/cartpole-lab"
+fi
 [ -x "$bin" ] || { echo "e2e: $bin was not built" >&2; exit 1; }
 
 (

@@ -11,6 +11,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TERM_PROGRESS_WHEN=never
 cargo test --workspace --release 2>&1
+# The client and browser tests run the binary that cargo test built for the
+# integration tests (the same features; no second build).
+export LAB_BIN="$PWD/target/release/cartpole-lab"
 scripts/web-build.sh
 (cd web && npm run --silent verify)
 tests/clients/run.sh

@@ -20,8 +20,14 @@ if [ ! -x "$venv/bin/python" ] || [ ! -f "$venv/.installed" ] || [ "$here/requir
 fi
 py="$venv/bin/python"
 
-bin="$root/target/release/cartpole-lab"
-cargo build --release -p server --bin cartpole-lab 2>&1 | grep -v '^\s*\(Compiling\|Finished\)' || true
+# LAB_BIN: the binary scripts/test.sh's cargo test just built (a separate cargo
+# build resolves the diagnosis crate's features differently and builds it again).
+if [ -n "${LAB_BIN:-}" ]; then
+  bin="$LAB_BIN"
+else
+  cargo build --release -p server --bin cartpole-lab 2>&1 | grep -v '^\s*\(Compiling\|Finished\)' || true
+  bin="$root/target/release/cartpole-lab"
+fi
 [ -x "$bin" ] || { echo "clients: $bin was not built" >&2; exit 1; }
 
 work=$(mktemp -d /tmp/cartpole-clients.XXXXXX)
