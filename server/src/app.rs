@@ -12,12 +12,20 @@ use tower_http::services::{ServeDir, ServeFile};
 /// The whole application.
 pub fn router(state: AppState) -> Router {
     let web_dir = state.config.web_dir.clone();
+    let origins = crate::csrf::OriginPolicy {
+        public_origin: state.config.public_origin.clone(),
+    };
     api_routes()
         .merge(extra_routes())
         .route("/api/openapi.json", get(openapi::document))
         .route("/api/{*rest}", any(api_not_found))
         .fallback_service(web(&web_dir))
         .with_state(state)
+        .layer(axum::middleware::from_fn_with_state(
+            origins,
+            crate::csrf::check,
+        ))
+        .layer(axum::middleware::from_fn(crate::json_errors::rewrite))
 }
 
 /// The routes of this module's API (docs/api.md).
@@ -25,7 +33,18 @@ fn api_routes() -> Router<AppState> {
     Router::new()
         .route("/api/login", post(auth::login))
         .route("/api/logout", post(auth::logout))
-        .route("/api/tokens", post(auth::create_token))
+        .route(
+            "/api/tokens",
+            post(crate::tokens_api::create).get(crate::tokens_api::list),
+        )
+        .route(
+            "/api/tokens/{id}",
+            axum::routing::delete(crate::tokens_api::revoke),
+        )
+        .route(
+            "/api/users/{id}/login-pause",
+            axum::routing::delete(auth::lift_login_pause),
+        )
         .route("/api/me", get(users::me))
         .route("/api/users", post(users::create).get(users::list))
         .route("/api/courses", post(courses::create).get(courses::list))

@@ -2,23 +2,17 @@
 //! SameSite=Lax) and bearer API tokens for scripts. Only the SHA-256 of a session
 //! or token secret is stored, so a leaked database reveals no usable credential.
 
-use crate::db;
 use crate::error::{ApiError, ApiResult};
+use crate::login_throttle::Pause;
 use crate::state::AppState;
-use argon2::password_hash::{
-    rand_core::OsRng, PasswordHash, PasswordHasher, PasswordVerifier, SaltString,
-};
-use argon2::Argon2;
 use axum::extract::{FromRequestParts, State};
 use axum::http::header::{AUTHORIZATION, COOKIE, SET_COOKIE};
 use axum::http::request::Parts;
 use axum::http::{HeaderMap, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use base64::Engine;
-use rand::RngCore;
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
+use std::net::IpAddr;
 
 /// Name of the browser's session cookie.
 pub const SESSION_COOKIE: &str = "cartpole_session";
@@ -114,84 +108,82 @@ fn secret_from_headers(headers: &HeaderMap) -> Option<String> {
         .map(|(_, v)| v.to_string())
 }
 
-/// Look a session or token secret up.
+/// Look a session or token secret up (and note its use).
 pub async fn user_for_secret(
     db: &sqlx::SqlitePool,
     secret: &str,
 ) -> ApiResult<Option<CurrentUser>> {
-    let row: Option<(i64, String, String)> = sqlx::query_as(
-        "SELECT u.id, u.name, u.role FROM credentials c JOIN users u ON u.id = c.user_id
-         WHERE c.secret_sha256 = ? AND (c.expires_at IS NULL OR c.expires_at > ?)",
-    )
-    .bind(sha256_hex(secret))
-    .bind(db::now())
-    .fetch_optional(db)
-    .await?;
-    row.map(|(id, name, role)| {
-        let role = role.parse().map_err(ApiError::internal)?;
-        Ok(CurrentUser { id, name, role })
-    })
-    .transpose()
-}
-
-pub fn sha256_hex(s: &str) -> String {
-    hex::encode(Sha256::digest(s.as_bytes()))
-}
-
-/// A fresh random secret (256 bits, URL-safe).
-fn new_secret(prefix: &str) -> String {
-    let mut b = [0u8; 32];
-    rand::thread_rng().fill_bytes(&mut b);
-    format!(
-        "{prefix}{}",
-        base64::engine::general_purpose::URL_SAFE_NO_PAD.encode(b)
-    )
-}
-
-/// Hash a password with argon2id (the crate's default parameters).
-pub fn hash_password(password: &str) -> Result<String, ApiError> {
-    let salt = SaltString::generate(&mut OsRng);
-    Argon2::default()
-        .hash_password(password.as_bytes(), &salt)
-        .map(|h| h.to_string())
-        .map_err(ApiError::internal)
-}
-
-fn verify_password(password: &str, hash: &str) -> bool {
-    PasswordHash::new(hash)
-        .map(|h| {
-            Argon2::default()
-                .verify_password(password.as_bytes(), &h)
-                .is_ok()
+    crate::tokens::lookup(db, secret)
+        .await?
+        .map(|f| {
+            let role = f.role.parse().map_err(ApiError::internal)?;
+            Ok(CurrentUser {
+                id: f.user_id,
+                name: f.name,
+                role,
+            })
         })
-        .unwrap_or(false)
+        .transpose()
 }
 
-/// Store a new credential for `user_id`; returns (row id, secret).
+pub use crate::tokens::sha256_hex;
+
+/// Hash a password with argon2id on this thread (the CLI; the server uses the
+/// bounded pool, `passwords`).
+pub fn hash_password(password: &str) -> Result<String, ApiError> {
+    Ok(crate::passwords::hash_blocking(password)?)
+}
+
+/// Store a new credential for `user_id` with its kind's default lifetime; returns
+/// (row id, secret).
 pub async fn issue_credential(
     db: &sqlx::SqlitePool,
     user_id: i64,
     kind: &str,
     label: Option<&str>,
 ) -> ApiResult<(i64, String)> {
-    let secret = new_secret(if kind == "token" { "cpl_" } else { "" });
-    let expires = (kind == "session").then(|| {
-        db::fmt_time(time::OffsetDateTime::now_utc() + time::Duration::days(SESSION_DAYS))
+    let (kind, lifetime) = if kind == "token" {
+        (
+            crate::tokens::Kind::Token,
+            time::Duration::days(crate::tokens::TokenPolicy::default().default_days),
+        )
+    } else {
+        (
+            crate::tokens::Kind::Session,
+            time::Duration::days(SESSION_DAYS),
+        )
+    };
+    Ok(crate::tokens::issue(db, user_id, kind, label, lifetime).await?)
+}
+
+/// The client's address: the peer's, or the last `X-Forwarded-For` hop when the
+/// server is told it sits behind a proxy (`serve --forwarded-for`).
+fn client_addr(st: &AppState, headers: &HeaderMap, ext: &axum::http::Extensions) -> IpAddr {
+    let forwarded = st.config.forwarded_for.then(|| {
+        headers
+            .get_all("x-forwarded-for")
+            .iter()
+            .filter_map(|v| v.to_str().ok())
+            .flat_map(|v| v.split(','))
+            .last()
+            .and_then(|a| a.trim().parse::<IpAddr>().ok())
     });
-    let id = sqlx::query(
-        "INSERT INTO credentials (user_id, kind, secret_sha256, label, created_at, expires_at)
-         VALUES (?, ?, ?, ?, ?, ?)",
-    )
-    .bind(user_id)
-    .bind(kind)
-    .bind(sha256_hex(&secret))
-    .bind(label)
-    .bind(db::now())
-    .bind(expires)
-    .execute(db)
-    .await?
-    .last_insert_rowid();
-    Ok((id, secret))
+    forwarded
+        .flatten()
+        .or_else(|| {
+            ext.get::<axum::extract::ConnectInfo<std::net::SocketAddr>>()
+                .map(|c| c.0.ip())
+        })
+        .unwrap_or(IpAddr::V4(std::net::Ipv4Addr::UNSPECIFIED))
+}
+
+/// `Secure` when the public URL is https.
+fn cookie_attrs(st: &AppState) -> &'static str {
+    if st.config.secure_cookies() {
+        "HttpOnly; Secure; SameSite=Lax; Path=/"
+    } else {
+        "HttpOnly; SameSite=Lax; Path=/"
+    }
 }
 
 #[derive(Deserialize, utoipa::ToSchema)]
@@ -203,49 +195,59 @@ pub struct LoginRequest {
 
 /// `POST /api/login`
 #[utoipa::path(post, path = "/api/login", request_body = LoginRequest,
-    responses((status = 200, description = "logged in; sets the session cookie"), (status = 401)))]
-pub async fn login(State(st): State<AppState>, body: axum::body::Bytes) -> ApiResult<Response> {
+    responses((status = 200, description = "logged in; sets the session cookie"), (status = 401),
+        (status = 429, description = "paused after wrong passwords"),
+        (status = 503, description = "too many logins at once; see Retry-After")))]
+pub async fn login(
+    State(st): State<AppState>,
+    headers: HeaderMap,
+    ext: axum::http::Extensions,
+    body: axum::body::Bytes,
+) -> ApiResult<Response> {
     let req: LoginRequest = crate::error::parse_json(&body)?;
-    if let Err(wait) = st
+    let addr = client_addr(&st, &headers, &ext);
+    if let Err(pause) = st
         .login_throttle
-        .check(&req.name, std::time::Instant::now())
+        .check(&req.name, addr, std::time::Instant::now())
     {
-        return Err(ApiError::new(
+        let (wait, why) = match pause {
+            Pause::Name(w) => (
+                w,
+                "too many wrong passwords for this name from your address",
+            ),
+            Pause::Address(w) => (w, "too many wrong passwords from your address"),
+        };
+        let secs = wait.as_secs_f64().ceil().max(1.0) as u64;
+        let mut e = ApiError::new(
             StatusCode::TOO_MANY_REQUESTS,
             "too_many_attempts",
-            format!(
-                "too many wrong passwords for this name: try again in {} s",
-                wait.as_secs().max(1)
-            ),
+            format!("{why}: try again in {secs} s"),
         )
-        .with_field("password"));
+        .with_field("password");
+        e.retry_after_s = Some(secs);
+        return Err(e);
     }
     let row: Option<(i64, String)> =
         sqlx::query_as("SELECT id, password_hash FROM users WHERE name = ?")
             .bind(&req.name)
             .fetch_optional(&st.db)
             .await?;
-    // Verify on the blocking pool: argon2 takes tens of ms on purpose.
-    let ok_id = match row {
-        Some((id, hash)) => {
-            let pw = req.password.clone();
-            let ok = tokio::task::spawn_blocking(move || verify_password(&pw, &hash))
-                .await
-                .map_err(ApiError::internal)?;
-            ok.then_some(id)
-        }
-        None => None,
-    };
-    let Some(id) = ok_id else {
+    // An unknown name is checked against a dummy hash: the same time as a known one.
+    let (id, hash) = row.unzip();
+    let ok = crate::passwords::PasswordPool::global()
+        .verify(req.password.clone(), hash)
+        .await?;
+    let Some(id) = id.filter(|_| ok) else {
         st.login_throttle
-            .failed(&req.name, std::time::Instant::now());
+            .failed(&req.name, addr, std::time::Instant::now());
         return Err(ApiError::unauthorized("wrong name or password"));
     };
-    st.login_throttle.succeeded(&req.name);
+    st.login_throttle.succeeded(&req.name, addr);
     let (_, secret) = issue_credential(&st.db, id, "session", None).await?;
     let user = crate::users::user_json(&st.db, id).await?;
     let cookie = format!(
-        "{SESSION_COOKIE}={secret}; HttpOnly; SameSite=Lax; Path=/; Max-Age={}",
+        "{SESSION_COOKIE}={secret}; {}; Max-Age={}",
+        cookie_attrs(&st),
         SESSION_DAYS * 86400
     );
     let mut resp = Json(serde_json::json!({ "user": user })).into_response();
@@ -263,13 +265,11 @@ pub async fn logout(
     _user: CurrentUser,
     headers: HeaderMap,
 ) -> ApiResult<Response> {
+    // The credential that authenticated this request ends: a session, or a token.
     if let Some(secret) = secret_from_headers(&headers) {
-        sqlx::query("DELETE FROM credentials WHERE secret_sha256 = ? AND kind = 'session'")
-            .bind(sha256_hex(&secret))
-            .execute(&st.db)
-            .await?;
+        crate::tokens::revoke_secret(&st.db, &secret).await?;
     }
-    let clear = format!("{SESSION_COOKIE}=; HttpOnly; SameSite=Lax; Path=/; Max-Age=0");
+    let clear = format!("{SESSION_COOKIE}=; {}; Max-Age=0", cookie_attrs(&st));
     let mut resp = StatusCode::NO_CONTENT.into_response();
     resp.headers_mut().insert(
         SET_COOKIE,
@@ -278,33 +278,16 @@ pub async fn logout(
     Ok(resp)
 }
 
-#[derive(Deserialize, Default, utoipa::ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct TokenRequest {
-    #[serde(default)]
-    pub label: Option<String>,
-}
-
-/// `POST /api/tokens`
-#[utoipa::path(post, path = "/api/tokens", request_body = TokenRequest, responses((status = 201)))]
-pub async fn create_token(
+/// `DELETE /api/users/{id}/login-pause`: an admin lifts the pauses wrong passwords
+/// put on that account's name (from every address).
+#[utoipa::path(delete, path = "/api/users/{id}/login-pause", responses((status = 200), (status = 403), (status = 404)))]
+pub async fn lift_login_pause(
     State(st): State<AppState>,
     user: CurrentUser,
-    body: axum::body::Bytes,
-) -> ApiResult<(StatusCode, Json<serde_json::Value>)> {
-    let req: TokenRequest = if body.is_empty() {
-        TokenRequest::default()
-    } else {
-        crate::error::parse_json(&body)?
-    };
-    if let Some(l) = &req.label {
-        if l.len() > 100 {
-            return Err(ApiError::validation("label", "at most 100 characters"));
-        }
-    }
-    let (id, token) = issue_credential(&st.db, user.id, "token", req.label.as_deref()).await?;
-    Ok((
-        StatusCode::CREATED,
-        Json(serde_json::json!({"id": id, "token": token, "label": req.label})),
-    ))
+    axum::extract::Path(id): axum::extract::Path<i64>,
+) -> ApiResult<Json<serde_json::Value>> {
+    user.require(Role::Admin)?;
+    let name = crate::users::user_json(&st.db, id).await?.name;
+    let lifted = st.login_throttle.lift(&name);
+    Ok(Json(serde_json::json!({"user": name, "lifted": lifted})))
 }

@@ -5,7 +5,7 @@ use crate::auth::{CurrentUser, Role};
 use crate::db;
 use crate::error::{parse_json, ApiError, ApiResult};
 use crate::state::AppState;
-use crate::users::{create_user, user_id_by_name, validate_name, validate_password, User};
+use crate::users::{user_id_by_name, validate_name, validate_password, User};
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use axum::Json;
@@ -72,6 +72,29 @@ async fn managed_course(db: &SqlitePool, user: &CurrentUser, id: i64) -> ApiResu
             "only the course's instructor or an admin manages it",
         ))
     }
+}
+
+/// SQL condition: instructor `?1` may see job `j`. An attempt belongs to its
+/// assignment's course; a practice run (no attempt) to the courses of its owner that
+/// the owner had joined when it was made. Enrolling a student therefore shows an
+/// instructor neither the student's attempts in other courses nor their earlier runs.
+pub const INSTRUCTOR_SEES_JOB: &str = "(EXISTS (SELECT 1 FROM attempts a
+        JOIN assignments g ON g.id = a.assignment_id JOIN courses c ON c.id = g.course_id
+        WHERE a.job_id = j.id AND c.instructor_id = ?1)
+    OR (NOT EXISTS (SELECT 1 FROM attempts a WHERE a.job_id = j.id)
+        AND EXISTS (SELECT 1 FROM course_members m JOIN courses c ON c.id = m.course_id
+            WHERE m.user_id = j.owner_id AND c.instructor_id = ?1
+              AND (m.enrolled_at IS NULL OR m.enrolled_at <= j.created_at))))";
+
+/// True if `instructor` may see job `job` of one of their students.
+pub async fn teaches_job(db: &SqlitePool, instructor: i64, job: i64) -> ApiResult<bool> {
+    let sql = format!("SELECT {INSTRUCTOR_SEES_JOB} FROM jobs j WHERE j.id = ?2");
+    let seen: Option<bool> = sqlx::query_scalar(&sql)
+        .bind(instructor)
+        .bind(job)
+        .fetch_optional(db)
+        .await?;
+    Ok(seen.unwrap_or(false))
 }
 
 /// True if `instructor` teaches a course that `student` is in.
@@ -163,12 +186,15 @@ pub struct NewMember {
     pub user: String,
 }
 
-async fn enrol(db: &SqlitePool, course: i64, user: i64) -> ApiResult<()> {
-    sqlx::query("INSERT OR IGNORE INTO course_members (course_id, user_id) VALUES (?, ?)")
-        .bind(course)
-        .bind(user)
-        .execute(db)
-        .await?;
+async fn enrol<'e>(db: impl sqlx::SqliteExecutor<'e>, course: i64, user: i64) -> ApiResult<()> {
+    sqlx::query(
+        "INSERT OR IGNORE INTO course_members (course_id, user_id, enrolled_at) VALUES (?, ?, ?)",
+    )
+    .bind(course)
+    .bind(user)
+    .bind(db::now())
+    .execute(db)
+    .await?;
     Ok(())
 }
 
@@ -199,6 +225,11 @@ pub struct RosterResult {
     pub course: Course,
 }
 
+/// Most students one roster import holds. Each new student's password is hashed
+/// (argon2id, tens of ms of one core each, on every core in parallel), so 1000 rows
+/// take about 15 s on two cores; a bigger class is imported in parts.
+pub const MAX_ROSTER_ROWS: usize = 1000;
+
 /// Parse and check a `name,password` roster; the error names the line.
 fn parse_roster(text: &str) -> ApiResult<Vec<(String, String)>> {
     let mut rdr = csv::ReaderBuilder::new()
@@ -226,6 +257,12 @@ fn parse_roster(text: &str) -> ApiResult<Vec<(String, String)>> {
             .map_err(|e| ApiError::validation(&field, format!("name: {}", e.reason)))?;
         validate_password(&field, &pw)
             .map_err(|e| ApiError::validation(&field, format!("password: {}", e.reason)))?;
+        if rows.len() == MAX_ROSTER_ROWS {
+            return Err(ApiError::validation(
+                "roster",
+                format!("at most {MAX_ROSTER_ROWS} students per import: split the roster"),
+            ));
+        }
         if rows.iter().any(|(n, _): &(String, String)| *n == name) {
             return Err(ApiError::validation(
                 &field,
@@ -265,19 +302,37 @@ pub async fn import_roster(
         }
         existing.push(found.map(|(uid, _)| uid));
     }
+    // Hash the new students' passwords first, in parallel on the password pool and
+    // outside the transaction (which would hold SQLite's write lock meanwhile).
+    let new_pw: Vec<String> = rows
+        .iter()
+        .zip(&existing)
+        .filter(|(_, found)| found.is_none())
+        .map(|((_, pw), _)| pw.clone())
+        .collect();
+    let mut hashes = crate::passwords::PasswordPool::global()
+        .hash_many(new_pw)
+        .await?
+        .into_iter();
+    // One import, one transaction: every student is created and enrolled, or none.
+    let mut tx = st.db.begin().await?;
     let mut created = Vec::new();
     let mut enrolled = Vec::new();
-    for ((name, pw), found) in rows.iter().zip(existing) {
+    for ((name, _), found) in rows.iter().zip(existing) {
         let uid = match found {
             Some(uid) => uid,
             None => {
+                let hash = hashes
+                    .next()
+                    .ok_or_else(|| ApiError::internal("a roster hash is missing"))?;
                 created.push(name.clone());
-                create_user(&st.db, name, pw, Role::Student).await?
+                crate::users::insert_user(&mut *tx, name, &hash, Role::Student).await?
             }
         };
-        enrol(&st.db, id, uid).await?;
+        enrol(&mut *tx, id, uid).await?;
         enrolled.push(name.clone());
     }
+    tx.commit().await?;
     Ok(Json(RosterResult {
         created,
         enrolled,

@@ -18,6 +18,8 @@ pub struct ApiError {
     pub reason: String,
     /// Extra keys merged into the body (e.g. the precheck's simulated run).
     pub extra: Option<serde_json::Map<String, serde_json::Value>>,
+    /// Sent as `Retry-After` (s) when set.
+    pub retry_after_s: Option<u64>,
 }
 
 /// What handlers return.
@@ -39,6 +41,7 @@ impl ApiError {
             field: None,
             reason: reason.into(),
             extra: None,
+            retry_after_s: None,
         }
     }
 
@@ -129,7 +132,25 @@ impl IntoResponse for ApiError {
         if let (Some(extra), Some(obj)) = (self.extra, value.as_object_mut()) {
             obj.extend(extra);
         }
-        (self.status, Json(value)).into_response()
+        let mut resp = (self.status, Json(value)).into_response();
+        if let Some(s) = self.retry_after_s {
+            resp.headers_mut()
+                .insert(axum::http::header::RETRY_AFTER, s.into());
+        }
+        resp
+    }
+}
+
+impl From<crate::passwords::PasswordError> for ApiError {
+    fn from(e: crate::passwords::PasswordError) -> Self {
+        match e {
+            crate::passwords::PasswordError::Busy(b) => {
+                let mut e = Self::new(StatusCode::SERVICE_UNAVAILABLE, "busy", e.to_string());
+                e.retry_after_s = Some(b.retry_after_s);
+                e
+            }
+            crate::passwords::PasswordError::Internal(why) => Self::internal(why),
+        }
     }
 }
 

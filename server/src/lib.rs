@@ -19,3 +19,19 @@ pub mod openapi;
 pub mod rigs;
 pub mod state;
 pub mod users;
+
+// New modules at their places in the http/lab layout (being built): temporary paths.
+#[path = "lab/bounds.rs"]
+pub mod bounds;
+#[path = "http/csrf.rs"]
+pub mod csrf;
+#[path = "http/json_errors.rs"]
+pub mod json_errors;
+#[path = "lab/accounts/passwords.rs"]
+pub mod passwords;
+#[path = "lab/accounts/tokens.rs"]
+pub mod tokens;
+#[path = "http/tokens.rs"]
+pub mod tokens_api;
+#[path = "http/ws_limits.rs"]
+pub mod ws_limits;

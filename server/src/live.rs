@@ -7,7 +7,8 @@ use crate::auth::CurrentUser;
 use crate::error::{ApiError, ApiResult};
 use crate::jobs::{access, view};
 use crate::state::AppState;
-use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
+use crate::ws_limits;
+use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, Query, State};
 use axum::response::Response;
 use serde::Deserialize;
@@ -135,18 +136,26 @@ pub async fn job_live(
             return Err(ApiError::validation("since", "must be a run time >= 0 s"));
         }
     }
-    Ok(ws.on_upgrade(move |socket| async move {
+    let slot = st.live_connections.acquire(user.id);
+    Ok(ws_limits::limit(ws).on_upgrade(move |socket| async move {
         let mut socket = socket;
-        let _ = follow_job(&st, &mut socket, id, q.since).await;
-        let _ = socket.send(Message::Close(None)).await;
+        let stop = match slot {
+            Ok(_slot) => follow_job(&st, &mut socket, id, q.since).await,
+            Err(frame) => Err(Some(frame)),
+        };
+        let _ = socket.send(Message::Close(stop.err().flatten())).await;
     }))
 }
 
-async fn send_json(socket: &mut WebSocket, v: serde_json::Value) -> Result<(), ()> {
+/// Why a stream ends early: the viewer left (`None`), or broke a limit and is
+/// closed with this frame.
+type Stop = Option<CloseFrame>;
+
+async fn send_json(socket: &mut WebSocket, v: serde_json::Value) -> Result<(), Stop> {
     socket
         .send(Message::Text(v.to_string().into()))
         .await
-        .map_err(|_| ())
+        .map_err(|_| None)
 }
 
 /// Stream one job from wherever it is until its end.
@@ -155,7 +164,7 @@ async fn follow_job(
     socket: &mut WebSocket,
     id: i64,
     since: Option<f64>,
-) -> Result<(), ()> {
+) -> Result<(), Stop> {
     let mut last_queued: Option<serde_json::Value> = None;
     loop {
         if let Some(live) = st.live.get(id) {
@@ -171,7 +180,10 @@ async fn follow_job(
             forward_frames(socket, &live, since).await?;
             break;
         }
-        let job = view::job_value(st, id).await.map_err(|_| ())?.ok_or(())?;
+        let job = view::job_value(st, id)
+            .await
+            .map_err(|_| None)?
+            .ok_or(None)?;
         match job.get("status").and_then(|s| s.as_str()) {
             Some("queued") => {
                 let msg = serde_json::json!({"type": "status", "status": "queued",
@@ -187,7 +199,10 @@ async fn follow_job(
             _ => break,
         }
     }
-    let job = view::job_value(st, id).await.map_err(|_| ())?.ok_or(())?;
+    let job = view::job_value(st, id)
+        .await
+        .map_err(|_| None)?
+        .ok_or(None)?;
     let status = job["status"].clone();
     send_json(
         socket,
@@ -197,13 +212,10 @@ async fn follow_job(
 }
 
 /// Sleep, but notice a viewer that leaves.
-async fn wait_or_closed(socket: &mut WebSocket, d: Duration) -> Result<(), ()> {
+async fn wait_or_closed(socket: &mut WebSocket, d: Duration) -> Result<(), Stop> {
     tokio::select! {
         _ = tokio::time::sleep(d) => Ok(()),
-        msg = socket.recv() => match msg {
-            Some(Ok(Message::Close(_))) | None | Some(Err(_)) => Err(()),
-            _ => Ok(()),
-        },
+        msg = socket.recv() => ws_limits::from_viewer(msg),
     }
 }
 
@@ -212,7 +224,7 @@ async fn forward_frames(
     socket: &mut WebSocket,
     live: &LiveJob,
     since: Option<f64>,
-) -> Result<(), ()> {
+) -> Result<(), Stop> {
     // Subscribe first, then replay: nothing falls between the two.
     let mut rx = live.frames.subscribe();
     let mut ended = live.ended.subscribe();
@@ -225,7 +237,7 @@ async fn forward_frames(
             .unwrap_or_default();
         for f in replay {
             last_t = f.t;
-            socket.send(Message::Text(f.json)).await.map_err(|_| ())?;
+            socket.send(Message::Text(f.json)).await.map_err(|_| None)?;
         }
     }
     loop {
@@ -233,7 +245,7 @@ async fn forward_frames(
             // Drain what was published before the end.
             while let Ok(f) = rx.try_recv() {
                 if f.t > last_t {
-                    socket.send(Message::Text(f.json)).await.map_err(|_| ())?;
+                    socket.send(Message::Text(f.json)).await.map_err(|_| None)?;
                 }
             }
             return Ok(());
@@ -243,7 +255,7 @@ async fn forward_frames(
                 Ok(f) => {
                     if f.t > last_t {
                         last_t = f.t;
-                        socket.send(Message::Text(f.json)).await.map_err(|_| ())?;
+                        socket.send(Message::Text(f.json)).await.map_err(|_| None)?;
                     }
                 }
                 Err(broadcast::error::RecvError::Lagged(n)) => {
@@ -252,10 +264,7 @@ async fn forward_frames(
                 Err(broadcast::error::RecvError::Closed) => return Ok(()),
             },
             _ = ended.changed() => {}
-            msg = socket.recv() => match msg {
-                Some(Ok(Message::Close(_))) | None | Some(Err(_)) => return Err(()),
-                _ => {}
-            },
+            msg = socket.recv() => ws_limits::from_viewer(msg)?,
         }
     }
 }
@@ -272,9 +281,11 @@ pub async fn rig_live(
         .get(&name)
         .ok_or_else(|| ApiError::not_found("rig"))?;
     let mut status = rig.status.subscribe();
-    Ok(ws.on_upgrade(move |socket| async move {
+    let slot = st.live_connections.acquire(user.id);
+    Ok(ws_limits::limit(ws).on_upgrade(move |socket| async move {
         let mut socket = socket;
-        let _: Result<(), ()> = async {
+        let stop: Result<(), Stop> = async {
+            let _slot = slot.map_err(Some)?;
             loop {
                 let now = status.borrow_and_update().clone();
                 let queued = crate::rigs::queue::queued_count(&st.db, &name).await.unwrap_or(0);
@@ -294,16 +305,13 @@ pub async fn rig_live(
                     }
                 }
                 tokio::select! {
-                    r = status.changed() => if r.is_err() { return Err(()) },
+                    r = status.changed() => if r.is_err() { return Err(None) },
                     _ = tokio::time::sleep(Duration::from_secs(2)) => {},
-                    msg = socket.recv() => match msg {
-                        Some(Ok(Message::Close(_))) | None | Some(Err(_)) => return Err(()),
-                        _ => {}
-                    },
+                    msg = socket.recv() => ws_limits::from_viewer(msg)?,
                 }
             }
         }
         .await;
-        let _ = socket.send(Message::Close(None)).await;
+        let _ = socket.send(Message::Close(stop.err().flatten())).await;
     }))
 }

@@ -12,7 +12,10 @@ use utoipa::OpenApi;
     paths(
         crate::auth::login,
         crate::auth::logout,
-        crate::auth::create_token,
+        crate::tokens_api::create,
+        crate::tokens_api::list,
+        crate::tokens_api::revoke,
+        crate::auth::lift_login_pause,
         crate::users::me,
         crate::users::create,
         crate::users::list,

@@ -19,6 +19,22 @@ pub struct Config {
     pub virtual_workers: usize,
     /// The web UI's built files.
     pub web_dir: PathBuf,
+    /// `--public-url`'s origin (`https://lab.example.edu`): the Origin requests must
+    /// come from, and `Secure` cookies when it is https.
+    pub public_origin: Option<String>,
+    /// Token lifetimes.
+    pub tokens: crate::tokens::TokenPolicy,
+    /// Take the client's address from `X-Forwarded-For` (behind a reverse proxy).
+    pub forwarded_for: bool,
+}
+
+impl Config {
+    /// Whether cookies get `Secure` (the public URL is https).
+    pub fn secure_cookies(&self) -> bool {
+        self.public_origin
+            .as_deref()
+            .is_some_and(|o| o.starts_with("https://"))
+    }
 }
 
 impl Default for Config {
@@ -31,6 +47,9 @@ impl Default for Config {
             queued_limit_virtual: 50,
             virtual_workers: cores.saturating_sub(1).max(1),
             web_dir: PathBuf::from("web/dist"),
+            public_origin: None,
+            tokens: Default::default(),
+            forwarded_for: false,
         }
     }
 }
@@ -46,6 +65,8 @@ pub struct AppState {
     pub virtual_pool: Arc<Semaphore>,
     /// Wrong passwords per account name, to slow guessing.
     pub login_throttle: Arc<crate::login_throttle::LoginThrottle>,
+    /// Open live WebSocket connections per user.
+    pub live_connections: Arc<crate::ws_limits::LiveConnections>,
 }
 
 impl AppState {
@@ -58,6 +79,7 @@ impl AppState {
             rigs: Arc::new(rigs),
             virtual_pool: Arc::new(Semaphore::new(workers)),
             login_throttle: Arc::default(),
+            live_connections: Arc::default(),
         }
     }
 }

@@ -1,6 +1,6 @@
 //! Accounts: creating users (the CLI, instructors, admins) and reading them.
 
-use crate::auth::{hash_password, CurrentUser, Role};
+use crate::auth::{CurrentUser, Role};
 use crate::db;
 use crate::error::{parse_json, ApiError, ApiResult};
 use crate::state::AppState;
@@ -55,10 +55,19 @@ pub async fn create_user(
 ) -> ApiResult<i64> {
     validate_name("name", name)?;
     validate_password("password", password)?;
-    let pw = password.to_string();
-    let hash = tokio::task::spawn_blocking(move || hash_password(&pw))
-        .await
-        .map_err(ApiError::internal)??;
+    let hash = crate::passwords::PasswordPool::global()
+        .hash(password.to_string())
+        .await?;
+    insert_user(db, name, &hash, role).await
+}
+
+/// Insert an account with its password hash; 409 if the name is taken.
+pub async fn insert_user<'e>(
+    db: impl sqlx::SqliteExecutor<'e>,
+    name: &str,
+    hash: &str,
+    role: Role,
+) -> ApiResult<i64> {
     let res = sqlx::query(
         "INSERT INTO users (name, role, password_hash, created_at) VALUES (?, ?, ?, ?)",
     )

@@ -48,7 +48,26 @@ pub struct Args {
     /// Most jobs one student may have queued on one rig.
     #[arg(long, default_value_t = 5)]
     pub queue_limit: i64,
+    /// The URL users reach the lab at, e.g. `https://lab.example.edu` behind a TLS
+    /// reverse proxy: state-changing browser requests must come from its origin, and
+    /// an https URL makes the session cookie `Secure`. Without it the Origin must
+    /// match the request's Host.
+    #[arg(long, value_name = "URL")]
+    pub public_url: Option<String>,
+    /// Take the client's address (for the login limits) from the last
+    /// `X-Forwarded-For` hop: only behind a reverse proxy that sets it.
+    #[arg(long)]
+    pub forwarded_for: bool,
+    /// Lifetime of a new API token that asks for none (days).
+    #[arg(long, default_value_t = 90, value_parser = clap::value_parser!(i64).range(1..=3650))]
+    pub token_days: i64,
+    /// Longest lifetime an API token may ask for (days).
+    #[arg(long, default_value_t = 365, value_parser = clap::value_parser!(i64).range(1..=3650))]
+    pub token_max_days: i64,
 }
+
+/// How often expired sessions and tokens are deleted.
+const PURGE_EVERY: std::time::Duration = std::time::Duration::from_secs(3600);
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let _ = tracing_subscriber::fmt()
@@ -158,11 +177,27 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         tokio::task::spawn_blocking(move || rig_specs(&a, &p)).await??
     };
     let rigs = Rigs::register(&pool, specs).await?;
+    let public_origin = args
+        .public_url
+        .as_deref()
+        .map(crate::csrf::origin_of)
+        .transpose()
+        .map_err(|e| anyhow::anyhow!("--public-url: {e}"))?;
+    if args.token_days > args.token_max_days {
+        anyhow::bail!("--token-days must be at most --token-max-days");
+    }
     let config = Config {
         queued_limit_rig: args.queue_limit,
         web_dir: args.web_dir.clone(),
+        public_origin,
+        forwarded_for: args.forwarded_for,
+        tokens: crate::tokens::TokenPolicy {
+            default_days: args.token_days,
+            max_days: args.token_max_days,
+        },
         ..Config::default()
     };
+    crate::tokens::spawn_purger(pool.clone(), PURGE_EVERY);
     let state = AppState::new(pool, config, rigs);
     crate::rigs::worker::spawn_all(&state);
     crate::jobs::runner::resume_virtual(&state).await?;
@@ -172,7 +207,9 @@ async fn serve(args: Args) -> anyhow::Result<()> {
     let addr = listener.local_addr()?;
     println!("listening on http://{addr}");
     std::io::stdout().flush()?;
-    axum::serve(listener, crate::app::router(state))
+    let app =
+        crate::app::router(state).into_make_service_with_connect_info::<std::net::SocketAddr>();
+    axum::serve(listener, app)
         .with_graceful_shutdown(async {
             let _ = tokio::signal::ctrl_c().await;
         })

@@ -1,5 +1,5 @@
-//! Who may see a job: its owner, an instructor of a course the owner is in, an
-//! admin. Everyone else gets 404, as if the job did not exist.
+//! Who may see a job: its owner, an instructor within the courses they teach
+//! (`courses::INSTRUCTOR_SEES_JOB`), an admin. Everyone else gets 404, as if the job did not exist.
 
 use super::store::{self, JobRow};
 use crate::auth::{CurrentUser, Role};
@@ -10,7 +10,7 @@ pub async fn can_see(db: &SqlitePool, user: &CurrentUser, job: &JobRow) -> ApiRe
     Ok(match user.role {
         Role::Admin => true,
         _ if job.owner_id == user.id => true,
-        Role::Instructor => crate::courses::teaches(db, user.id, job.owner_id).await?,
+        Role::Instructor => crate::courses::teaches_job(db, user.id, job.id).await?,
         Role::Student => false,
     })
 }

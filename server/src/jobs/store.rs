@@ -187,9 +187,9 @@ pub async fn list(
     limit: i64,
 ) -> ApiResult<Vec<JobRow>> {
     let sql = format!(
-        "{SELECT} WHERE (?1 IS NULL OR j.owner_id = ?1 OR j.owner_id IN (
-            SELECT m.user_id FROM course_members m JOIN courses c ON c.id = m.course_id WHERE c.instructor_id = ?1))
-          AND (?2 IS NULL OR j.status = ?2) ORDER BY j.id DESC LIMIT ?3"
+        "{SELECT} WHERE (?1 IS NULL OR j.owner_id = ?1 OR {})
+          AND (?2 IS NULL OR j.status = ?2) ORDER BY j.id DESC LIMIT ?3",
+        crate::courses::INSTRUCTOR_SEES_JOB
     );
     Ok(sqlx::query_as(&sql)
         .bind(visible_to)
@@ -230,6 +230,15 @@ pub struct Outcome<'a> {
 /// Record the end of a running (or queued, for a cancel) job and its recording, in
 /// one transaction. False if the job had already ended.
 pub async fn finish(pool: &SqlitePool, id: i64, out: Outcome<'_>) -> ApiResult<bool> {
+    // No NaN or infinity is stored: such a run failed, and its recording is dropped.
+    let mut out = out;
+    if let Some(t) = out.recording.and_then(crate::bounds::first_non_finite) {
+        out.status = "failed";
+        out.error = Some(format!(
+            "the run's state left the finite numbers at t = {t:.4} s; its recording is not kept"
+        ));
+        out.recording = None;
+    }
     let blob = out.recording.map(compress).transpose()?;
     let js = |v: Option<String>| v;
     let stopped = js(out

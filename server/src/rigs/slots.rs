@@ -131,8 +131,18 @@ pub async fn create(
             (Some(c.id), None)
         }
         (None, Some(name)) => match crate::users::user_id_by_name(&st.db, name).await? {
-            Some((id, Role::Student)) => (None, Some(id)),
-            _ => return Err(ApiError::validation("student", "no such student")),
+            // An instructor gives rig time only to students of their own courses.
+            Some((id, Role::Student))
+                if user.is_admin() || crate::courses::teaches(&st.db, user.id, id).await? =>
+            {
+                (None, Some(id))
+            }
+            _ => {
+                return Err(ApiError::validation(
+                    "student",
+                    "no such student in a course you teach",
+                ))
+            }
         },
         _ => {
             return Err(ApiError::validation(
