@@ -41,7 +41,7 @@ pub async fn check(State(policy): State<OriginPolicy>, req: Request, next: Next)
     }
 }
 
-fn header<'a>(h: &'a HeaderMap, name: impl axum::http::header::AsHeaderName) -> Option<&'a str> {
+fn header(h: &HeaderMap, name: impl axum::http::header::AsHeaderName) -> Option<&str> {
     h.get(name).and_then(|v| v.to_str().ok())
 }
 
