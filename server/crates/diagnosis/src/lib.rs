@@ -1,4 +1,4 @@
-//! Mismatch diagnosis (issue 8): locate where a recording and the declared model
+//! Mismatch diagnosis: locate where a recording and the declared model
 //! differ, name the physics the model left out, fit it, and show the fit improve on
 //! data the fit did not see.
 //!

@@ -1,4 +1,4 @@
-//! Replaying an experiment on a model, three ways (issue 8, "Locate"):
+//! Replaying an experiment on a model, three ways:
 //!
 //! - the closed loop re-simulated with the declared controller and reference, from
 //!   the recorded initial state: what the rig would have done had the model been

@@ -1,4 +1,4 @@
-//! Assignments and automated grading (issue 6): the metrics of a recording, the
+//! Assignments and automated grading: the metrics of a recording, the
 //! assignment that says which metrics count and how, the scores, and grading a
 //! folder of controller submissions on the virtual model.
 

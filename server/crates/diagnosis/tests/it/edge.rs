@@ -28,7 +28,7 @@ const CASES: [&str; 15] = [
     "gantry_cogging_e15",
 ];
 
-/// Cases right today. The goal (issue 15) is 13; this guards what is reached so far
+/// Cases right today. The goal is 13 (the edge README's rule); this guards what is reached so far
 /// against regressions and is raised as the diagnosis improves.
 const AT_LEAST: usize = 5;
 

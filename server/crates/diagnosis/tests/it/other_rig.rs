@@ -1,4 +1,4 @@
-//! Issue 8: "Recordings from other rigs are diagnosed the same way: any sample rate,
+//! "Recordings from other rigs are diagnosed the same way: any sample rate,
 //! a cart-only axis with its own mass and friction declared in `model`, no angle
 //! sensor." A cart-only axis at 1 kHz with its own effective mass, linear friction
 //! and encoder, declared in the sidecar's `model`, no angle column worth the name
