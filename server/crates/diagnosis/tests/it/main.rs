@@ -1,6 +1,7 @@
 //! The diagnosis crate's integration tests, one binary, one module per concern
 //! (none needs the server; the HTTP ones stay in `server/tests/`).
 
+mod cart_axis;
 mod edge;
 mod generator;
 mod identify;

@@ -5,63 +5,15 @@
 //! (all zeros), an effect concealed in it by the project's simulator: the diagnosis
 //! names the effect, fits it, and reports only the cart's position.
 
+use crate::cart_axis::{cart_run, run, AXIS};
 use diagnosis::report::Verdict;
-use diagnosis::{diagnose, Options};
-use rt_loop::effects::{Effects, NamedEffect};
-use rt_loop::params::FrictionLaw;
+use rt_loop::effects::NamedEffect;
 use rt_loop::recording::Recording;
-use rt_loop::reference::Reference;
-use rt_loop::sim::{simulate, Experiment};
-use rt_loop::{Configuration, RigParams};
 
-/// The other lab's axis: heavier, more viscous, a finer encoder, 1 kHz.
-fn other_axis() -> RigParams {
-    RigParams {
-        mc: Some(1.6),
-        cart_friction: FrictionLaw::Linear,
-        b: 9.0,
-        x_resolution_m: 2e-5,
-        sample_rate_hz: 1000.0,
-        ..RigParams::default()
-    }
-}
-
-const MODEL: &str = r#"{"mc": 1.6, "cart_friction": "linear", "b": 9.0, "x_resolution_m": 2e-5}"#;
-
-/// A closed-loop sine run of the axis with `effect` concealed, as a recording file
-/// pair would hold it: the declared model in the sidecar, the rate 1 kHz, theta 0.
+/// A closed-loop sine run of the axis at 1 kHz with `effect` concealed, as a
+/// recording file pair would hold it: the declared model in the sidecar, theta 0.
 fn recording(effect: Option<NamedEffect>) -> Recording {
-    let mut exp = Experiment::state_feedback(
-        other_axis(),
-        Configuration::CartOnly,
-        [400.0, 40.0, 0.0, 0.0, -1200.0],
-        Reference::Sine {
-            amplitude: 0.04,
-            period: 2.0,
-        },
-        8.0,
-    );
-    if let Some(e) = effect {
-        exp.effects = Effects::from_named(&[e]).expect("effect");
-    }
-    let mut rec = simulate(&exp).recording;
-    rec.meta.model = serde_json::from_str(MODEL).ok();
-    rec.meta.extra.remove("simulated_effects");
-    rec.xd = None;
-    rec.thd = None;
-    rec.theta.iter_mut().for_each(|v| *v = 0.0);
-    Recording::from_reader(
-        &rec.sidecar_json(),
-        rec.csv_string().as_bytes(),
-        "other-rig",
-    )
-    .expect("round trip through the format")
-}
-
-fn run(rec: &Recording) -> diagnosis::Outcome {
-    // The diagnosing lab's own rig is the paper's; the sidecar's `model` and rate
-    // describe the other axis.
-    diagnose(rec, &RigParams::default(), &Options::default(), &|_, _| {}).expect("diagnosis")
+    cart_run(1000.0, 2e-5, 8.0, effect, AXIS)
 }
 
 #[test]
