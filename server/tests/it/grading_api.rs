@@ -36,9 +36,19 @@ equals = false
 "#;
 
 async fn post_toml(api: &Api, path: &str, toml: &str) -> (StatusCode, Value) {
+    send_toml(api, reqwest::Method::POST, path, toml).await
+}
+
+/// An assignment's TOML sent with the caller's token; the status and the JSON answer.
+async fn send_toml(
+    api: &Api,
+    method: reqwest::Method,
+    path: &str,
+    toml: &str,
+) -> (StatusCode, Value) {
     let r = api
         .http
-        .post(format!("{}{path}", api.base))
+        .request(method, format!("{}{path}", api.base))
         .bearer_auth(api.token.as_deref().unwrap())
         .header("content-type", "application/toml")
         .body(toml.to_string())
@@ -50,17 +60,7 @@ async fn post_toml(api: &Api, path: &str, toml: &str) -> (StatusCode, Value) {
 }
 
 async fn put_toml(api: &Api, path: &str, toml: &str) -> (StatusCode, Value) {
-    let r = api
-        .http
-        .put(format!("{}{path}", api.base))
-        .bearer_auth(api.token.as_deref().unwrap())
-        .header("content-type", "application/toml")
-        .body(toml.to_string())
-        .send()
-        .await
-        .unwrap();
-    let st = r.status();
-    (st, r.json().await.unwrap_or(Value::Null))
+    send_toml(api, reqwest::Method::PUT, path, toml).await
 }
 
 /// Submit an attempt and wait for its grade.
