@@ -423,6 +423,18 @@ pub async fn grades(pool: &SqlitePool, attempt_id: i64) -> ApiResult<Vec<GradeRo
     rows.into_iter().map(grade_row).collect()
 }
 
+/// The rows of `sql`, whose placeholders are `ids` in order (an `IN (?, ...)` list).
+async fn rows_for_ids<T>(pool: &SqlitePool, sql: &str, ids: &[i64]) -> Result<Vec<T>, sqlx::Error>
+where
+    T: for<'r> sqlx::FromRow<'r, sqlx::sqlite::SqliteRow> + Send + Unpin,
+{
+    let mut q = sqlx::query_as::<_, T>(sql);
+    for id in ids {
+        q = q.bind(*id);
+    }
+    q.fetch_all(pool).await
+}
+
 /// The current grade of each of these attempts (by attempt id), one query.
 pub async fn current_grades(
     pool: &SqlitePool,
@@ -432,12 +444,8 @@ pub async fn current_grades(
     if attempt_ids.is_empty() {
         return Ok(out);
     }
-    let sql = current_grades_sql(attempt_ids.len());
-    let mut q = sqlx::query_as(&sql);
-    for id in attempt_ids {
-        q = q.bind(*id);
-    }
-    let rows: Vec<CurrentTuple> = q.fetch_all(pool).await?;
+    let rows: Vec<CurrentTuple> =
+        rows_for_ids(pool, &current_grades_sql(attempt_ids.len()), attempt_ids).await?;
     for (t, id, version, total, m, s, error, note, graded_at) in rows {
         out.insert(
             t,
@@ -457,12 +465,8 @@ pub async fn grade_history(
     if attempt_ids.is_empty() {
         return Ok(out);
     }
-    let sql = grade_history_sql(attempt_ids.len());
-    let mut q = sqlx::query_as(&sql);
-    for id in attempt_ids {
-        q = q.bind(*id);
-    }
-    let rows: Vec<HistoryTuple> = q.fetch_all(pool).await?;
+    let rows: Vec<HistoryTuple> =
+        rows_for_ids(pool, &grade_history_sql(attempt_ids.len()), attempt_ids).await?;
     for (t, id, version, total, error, graded_at) in rows {
         out.entry(t).or_default().push(serde_json::json!({
             "id": id, "version": version, "total": total, "error": error, "graded_at": graded_at,
