@@ -199,18 +199,20 @@ export async function assignmentsPage(root: HTMLElement, _ctx: Ctx): Promise<voi
     e.preventDefault();
     try {
       const b = body();
+      let done: string;
       if (editing) {
         const a = await api<Assignment>("PUT", `/api/assignments/${editing.id}`, b);
         if (policy.value !== editing.gradebook) await api("PATCH", `/api/assignments/${editing.id}`, { gradebook: policy.value });
         const rg = await api<{ regraded: number }>("POST", `/api/assignments/${editing.id}/regrade`);
-        showOk(status, `Saved "${b.title}" as version ${a.version}; ${rg.regraded} attempts re-graded (their earlier grades stay in the history).`);
+        done = `Saved "${b.title}" as version ${a.version}; ${rg.regraded} attempts re-graded (their earlier grades stay in the history).`;
       } else {
         if (!course.value) throw new Error("Create a course first (Students & courses).");
         const a = await api<Assignment>("POST", `/api/courses/${course.value}/assignments?gradebook=${policy.value}`, b);
-        showOk(status, `Assignment "${assignmentName(a)}" created.`);
+        done = `Assignment "${assignmentName(a)}" created.`;
       }
       resetDefaults();
       await refresh();
+      showOk(status, done);
     } catch (err) {
       showError(status, err);
     }

@@ -44,10 +44,10 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
     e.preventDefault();
     try {
       const c = await api<Course>("POST", "/api/courses", { name: cname.value.trim() });
-      showOk(status, `Course "${c.name}" created.`);
       cname.value = "";
       await refresh();
       courseSel.value = rosterCourse.value = String(c.id);
+      showOk(status, `Course "${c.name}" created.`);
     } catch (err) {
       showError(status, err);
     }
@@ -72,9 +72,10 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
     try {
       const u = await api<User>("POST", "/api/users", { name: sname.value.trim(), password: spass.value, role: roleSel.value });
       if (courseSel.value) await api("POST", `/api/courses/${courseSel.value}/members`, { user: u.name });
-      showOk(status, `${u.name} added${courseSel.value ? " and enrolled" : ""}.`);
+      const enrolled = courseSel.value !== "";
       sname.value = spass.value = "";
       await refresh();
+      showOk(status, `${u.name} added${enrolled ? " and enrolled" : ""}.`);
     } catch (err) {
       showError(status, err);
     }
@@ -104,8 +105,8 @@ export async function peoplePage(root: HTMLElement, ctx: Ctx): Promise<void> {
         text: rosterText.value,
         contentType: "text/csv",
       });
-      showOk(status, `Roster imported: ${res.created.length} new students, ${res.enrolled.length} enrolled.`);
       await refresh();
+      showOk(status, `Roster imported: ${res.created.length} new students, ${res.enrolled.length} enrolled.`);
     } catch (err) {
       showError(status, err);
     }

@@ -63,8 +63,8 @@ export async function timetablePage(root: HTMLElement, _ctx: Ctx): Promise<void>
       if (s.booked_by && !confirm(`${s.booked_by} has booked this slot. Delete it anyway?`)) return;
       try {
         await api("DELETE", `/api/slots/${s.id}`);
-        showOk(status, "Slot deleted.");
         await refresh();
+        showOk(status, "Slot deleted.");
       } catch (e) {
         showError(status, e);
       }
@@ -76,8 +76,8 @@ export async function timetablePage(root: HTMLElement, _ctx: Ctx): Promise<void>
   const moveSlot = async (s: Slot, ns: string, ne: string) => {
     try {
       await api("PATCH", `/api/slots/${s.id}`, { start: ns, end: ne });
-      showOk(status, `Slot moved to ${fmtTime(ns)} – ${fmtTime(ne)}.`);
       await refresh();
+      showOk(status, `Slot moved to ${fmtTime(ns)} – ${fmtTime(ne)}.`);
     } catch (e) {
       showError(status, e);
     }
@@ -104,8 +104,8 @@ export async function timetablePage(root: HTMLElement, _ctx: Ctx): Promise<void>
         body.student = student.value.trim();
       }
       await api("POST", `/api/rigs/${encodeURIComponent(rigSel.value)}/slots`, body);
-      showOk(status, `Slot created on ${rigSel.value}: ${fmtTime(body.start as string)} – ${fmtTime(body.end as string)}.`);
       await refresh();
+      showOk(status, `Slot created on ${rigSel.value}: ${fmtTime(body.start as string)} – ${fmtTime(body.end as string)}.`);
     } catch (err) {
       showError(status, err);
     }
