@@ -177,9 +177,11 @@ test("student: log in, design an LQR controller, preview, submit, watch it move,
   await page.getByLabel("Amplitude (m)").fill("0.03");
   await page.getByLabel("Period (s)").fill("8");
   await page.getByLabel("Duration (s)").fill("8");
-  // Run on the first rig when there is one (it is then prechecked and queued).
+  // Run on the first rig (the e2e server runs simulated rigs): it is then prechecked
+  // and queued.
   const targets = await page.getByLabel("Run on").locator("option").evaluateAll((os) => os.map((o) => o.value));
-  const target = targets.find((t) => t !== "virtual") ?? "virtual";
+  const target = targets.find((t) => t !== "virtual");
+  assert.ok(target, `the form offers the lab's rigs besides the virtual model: ${targets}`);
   await page.getByLabel("Run on").selectOption(target);
 
   // Preview: the designed K, the closed-loop eigenvalues, the simulated response.
@@ -235,7 +237,7 @@ test("student: log in, design an LQR controller, preview, submit, watch it move,
   await page.locator("section .uplot").nth(2).waitFor({ timeout: 30000 });
   const legend = await page.locator("section .uplot").first().locator(".u-legend").textContent();
   assert.match(legend, /x \(m\)/);
-  if (target !== "virtual") assert.match(legend, /x virtual/, "the virtual run of the same job is overlaid");
+  assert.match(legend, /x virtual/, "the virtual run of the same job is overlaid");
   assert.match(await page.locator("#metrics").textContent(), /max abs x m/);
 
   // Zoom with the toolbar: the x axis range shrinks.

@@ -57,7 +57,9 @@ fn gantry_settles_in_about_two_seconds_to_a_five_percent_band() {
     // The first, half-size step from rest: friction's absolute lag is a larger
     // fraction of a 5 cm step, so it takes longer; the worst is reported.
     let first = m.steps[0].settling_time_s.unwrap();
-    assert!((2.0..4.0).contains(&first), "{first}");
+    eprintln!("first step: settling {first:.3} s");
+    // 3.00 s on the declared model; a tenth either side.
+    assert!((2.7..3.3).contains(&first), "{first}");
     assert_eq!(
         m.settling_time_s,
         Some(

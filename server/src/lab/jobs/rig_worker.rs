@@ -98,7 +98,7 @@ async fn run_job(lab: &Lab, rig: &Arc<RigRuntime>, id: i64) -> ApiResult<()> {
         .ok_or_else(|| ApiError::internal("the rig's driver is in use"))?;
     let (exp2, live2) = (exp.clone(), live.clone());
     let (driver, samples, end) =
-        tokio::task::spawn_blocking(move || drive(driver, &exp2, &live2, &cancel))
+        tokio::task::spawn_blocking(move || drive(driver, &exp2, &live2, &cancel, SILENCE_LIMIT))
             .await
             .map_err(ApiError::internal)?;
     rig.put_driver(driver);
@@ -161,11 +161,14 @@ async fn run_job(lab: &Lab, rig: &Arc<RigRuntime>, id: i64) -> ApiResult<()> {
 }
 
 /// The blocking side: poll the loop until the run ends, publishing 100 Hz frames.
+/// A loop silent for `silence` is offline (a parameter so that tests need not wait
+/// the real limit).
 fn drive(
     mut d: Box<dyn RigDriver>,
     exp: &Experiment,
     live: &LiveJob,
     cancel: &AtomicBool,
+    silence: Duration,
 ) -> (Box<dyn RigDriver>, Vec<Sample>, RunEnd) {
     if let Err(e) = d.start(exp) {
         return (
@@ -219,11 +222,11 @@ fn drive(
             }
             None => {}
         }
-        if last_progress.elapsed() > SILENCE_LIMIT {
+        if last_progress.elapsed() > silence {
             d.abort();
             break RunEnd::Offline(format!(
                 "the rig's loop stopped reporting for {} s",
-                SILENCE_LIMIT.as_secs()
+                silence.as_secs_f64()
             ));
         }
     };
@@ -236,7 +239,7 @@ mod tests {
 
     /// A loop that accepts a run, then never reports again (a hung or unplugged rig).
     struct Silent {
-        aborted: bool,
+        aborted: Arc<AtomicBool>,
     }
 
     impl RigDriver for Silent {
@@ -244,7 +247,7 @@ mod tests {
             Ok(())
         }
         fn abort(&mut self) {
-            self.aborted = true;
+            self.aborted.store(true, Ordering::Release);
         }
         fn feed_watchdog(&mut self) {}
         fn drain_samples(&mut self, _out: &mut Vec<Sample>) {}
@@ -264,15 +267,23 @@ mod tests {
         );
         let live = crate::lab::live::LiveRegistry::default().open(1);
         let cancel = AtomicBool::new(false);
+        let aborted = Arc::new(AtomicBool::new(false));
+        let silence = Duration::from_millis(50);
         let t0 = Instant::now();
-        let (_, samples, end) = drive(Box::new(Silent { aborted: false }), &exp, &live, &cancel);
+        let silent = Box::new(Silent {
+            aborted: aborted.clone(),
+        });
+        let (_, samples, end) = drive(silent, &exp, &live, &cancel, silence);
         assert!(samples.is_empty());
-        assert!(matches!(end, RunEnd::Offline(_)));
-        // Declared offline after the silence limit, long before the run's 10 s.
-        let waited = t0.elapsed();
+        match end {
+            RunEnd::Offline(e) => assert!(e.contains("stopped reporting"), "{e}"),
+            _ => panic!("a silent loop must end the run offline"),
+        }
         assert!(
-            waited >= SILENCE_LIMIT && waited < Duration::from_secs(9),
-            "{waited:?}"
+            aborted.load(Ordering::Acquire),
+            "the silent loop was not aborted"
         );
+        // Not before the silence limit: a loop that is merely slow is not offline.
+        assert!(t0.elapsed() >= silence, "{:?}", t0.elapsed());
     }
 }
