@@ -489,6 +489,14 @@ async fn clone_rows(
     .bind(job)
     .execute(&mut *tx)
     .await?;
+    // What the grading writes beside the grade (the gradebook reads the attempt).
+    sqlx::query(
+        "UPDATE attempts SET total = g.total, grade_version = g.version, graded_at = g.graded_at
+         FROM grades g WHERE g.id = attempts.grade_id AND attempts.id > ?1",
+    )
+    .bind(ab)
+    .execute(&mut *tx)
+    .await?;
     sqlx::query(&format!(
         "{seq} INSERT INTO recordings (job_id, sidecar_json, blob, samples, raw_bytes, codec)
          SELECT ?2 + i, r.sidecar_json, r.blob, r.samples, r.raw_bytes, r.codec

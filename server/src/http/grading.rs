@@ -569,8 +569,8 @@ async fn gradebook_rows(
     }
     let policy = policy_of(q, a.policy)?;
     let students = gdb::students(&st.db, a.course_id).await?;
-    let attempts = gdb::gradebook_attempts(&st.db, a.id, None).await?;
-    let rows = gradebook::build(&students, &attempts, policy);
+    let tallies = gdb::gradebook_tallies(&st.db, a.id, None, policy).await?;
+    let rows = gradebook::build(&students, &tallies);
     Ok((a, policy, rows))
 }
 
@@ -629,17 +629,16 @@ async fn student_rows(
                     continue;
                 }
             }
-            let att = gdb::gradebook_attempts(&st.db, a.id, Some(sid)).await?;
-            let refs: Vec<_> = att.iter().collect();
-            let c = gradebook::counting(&refs, a.policy);
+            let tally = gdb::gradebook_tallies(&st.db, a.id, Some(sid), a.policy).await?;
+            let c = tally.first();
             out.push(json!({
                 "course_id": course_id, "assignment_id": a.id, "title": a.spec.title,
-                "gradebook": a.policy.as_str(), "attempts": att.len(),
-                "total": c.as_ref().and_then(|c| c.total),
-                "attempt": c.as_ref().map(|c| c.number),
-                "job_id": c.as_ref().and_then(|c| c.job_id),
-                "version": c.as_ref().and_then(|c| c.version),
-                "graded_at": c.as_ref().and_then(|c| c.graded_at.clone()),
+                "gradebook": a.policy.as_str(), "attempts": c.map_or(0, |c| c.attempts),
+                "total": c.and_then(|c| c.total),
+                "attempt": c.and_then(|c| c.number),
+                "job_id": c.and_then(|c| c.job_id),
+                "version": c.and_then(|c| c.version),
+                "graded_at": c.and_then(|c| c.graded_at.clone()),
             }));
         }
     }

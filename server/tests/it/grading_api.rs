@@ -315,6 +315,17 @@ async fn instructor_assigns_students_submit_gradebook_ranks() {
     );
     assert!(v2 < v1, "stricter criteria, total {v1} -> {v2}");
     assert_eq!(mine[0]["grade"]["version"], 2);
+    // The gradebook counts the new grades: every row's grade is of version 2.
+    let (_, gb) = carol
+        .get(&format!("/api/assignments/{aid}/gradebook"))
+        .await;
+    let versions: Vec<_> = gb["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["version"].as_i64())
+        .collect();
+    assert_eq!(versions, [Some(2), Some(2)], "{gb}");
 
     // The deadline moves into the past: a late attempt is refused with the reason.
     let late = ASSIGNMENT.replace("2099-01-01T00:00:00Z", "2020-01-01T00:00:00Z");

@@ -17,6 +17,7 @@ mod diagnosis_sim_effect;
 mod grading_api;
 mod grading_assignment;
 mod grading_cli;
+mod grading_gradebook;
 mod grading_metrics;
 mod grading_paper;
 mod openapi_document;

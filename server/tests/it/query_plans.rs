@@ -56,6 +56,7 @@ async fn full_scans(pool: &SqlitePool, sql: &str) -> Vec<String> {
 }
 
 fn statements() -> Vec<(String, String)> {
+    use server::lab::grading::gradebook::Policy::{Best, Last};
     use server::lab::grading::store as g;
     let mut v = Vec::new();
     for (who, vis) in [
@@ -72,10 +73,12 @@ fn statements() -> Vec<(String, String)> {
     }
     for one in [false, true] {
         v.push((format!("attempts, one student {one}"), g::attempts_sql(one)));
-        v.push((
-            format!("gradebook, one student {one}"),
-            g::gradebook_sql(one),
-        ));
+        for policy in [Best, Last] {
+            v.push((
+                format!("gradebook {policy:?}, one student {one}"),
+                g::gradebook_sql(one, policy),
+            ));
+        }
     }
     v.push(("attempt of a job".into(), g::attempt_of_job_sql()));
     v.push(("current grades".into(), g::current_grades_sql(3)));
@@ -121,4 +124,38 @@ async fn every_list_query_uses_an_index() {
         }
     }
     assert!(bad.is_empty(), "full scans:\n{}", bad.join("\n"));
+}
+
+/// The gradebook reads a whole assignment's attempts: from the covering index
+/// alone, never the grade rows (kilobytes each, with metrics and score).
+#[tokio::test]
+async fn the_gradebook_reads_only_its_covering_index() {
+    use server::lab::grading::gradebook::Policy;
+    use server::lab::grading::store as g;
+    let dir = tempfile::tempdir().unwrap();
+    let pool = server::db::open(&dir.path().join("plans.db"))
+        .await
+        .unwrap();
+    for one in [false, true] {
+        for policy in [Policy::Best, Policy::Last] {
+            let sql = g::gradebook_sql(one, policy);
+            let rows: Vec<(i64, i64, i64, String)> =
+                sqlx::query_as(&format!("EXPLAIN QUERY PLAN {sql}"))
+                    .fetch_all(&pool)
+                    .await
+                    .unwrap();
+            let reads: Vec<&str> = rows
+                .iter()
+                .map(|r| r.3.as_str())
+                .filter(|d| d.starts_with("SEARCH") || d.starts_with("SCAN t"))
+                .collect();
+            assert!(
+                !reads.is_empty()
+                    && reads
+                        .iter()
+                        .all(|d| d.contains("USING COVERING INDEX attempts_gradebook")),
+                "{policy:?}, one student {one}: {rows:?}"
+            );
+        }
+    }
 }

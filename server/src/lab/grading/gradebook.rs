@@ -34,13 +34,16 @@ impl std::str::FromStr for Policy {
     }
 }
 
-/// One graded attempt, as the gradebook sees it.
+/// A student's attempts at an assignment as the gradebook sees them: how many,
+/// and the one that counts under the policy (the store chooses it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, sqlx::FromRow)]
-pub struct GradedAttempt {
+pub struct Tally {
     pub student_id: i64,
-    pub number: i64,
+    pub attempts: i64,
+    /// The attempt that counts; `None` while none is graded.
+    pub number: Option<i64>,
     pub job_id: Option<i64>,
-    /// Current total (%); `None` if the run could not be graded.
+    /// Its current total (%).
     pub total: Option<f64>,
     pub version: Option<i64>,
     pub graded_at: Option<String>,
@@ -64,46 +67,27 @@ pub struct Row {
     pub recording: Option<String>,
 }
 
-/// The attempt that counts among one student's attempts.
-pub fn counting(attempts: &[&GradedAttempt], policy: Policy) -> Option<GradedAttempt> {
-    let graded = attempts.iter().filter(|a| a.total.is_some());
-    match policy {
-        Policy::Best => graded
-            .max_by(|a, b| {
-                let (x, y) = (a.total.unwrap_or(0.0), b.total.unwrap_or(0.0));
-                x.total_cmp(&y).then(b.number.cmp(&a.number))
-            })
-            .map(|a| (*a).clone()),
-        Policy::Last => graded.max_by_key(|a| a.number).map(|a| (*a).clone()),
-    }
-}
-
 /// The gradebook of `students` (id, name), every one listed, ranked by total
 /// (highest first; the ungraded last, by name).
-pub fn build(students: &[(i64, String)], attempts: &[GradedAttempt], policy: Policy) -> Vec<Row> {
-    // Grouped once: O(students + attempts), not a scan of the attempts per student.
-    let mut by_student: std::collections::HashMap<i64, Vec<&GradedAttempt>> =
-        std::collections::HashMap::with_capacity(students.len());
-    for a in attempts {
-        by_student.entry(a.student_id).or_default().push(a);
-    }
+pub fn build(students: &[(i64, String)], tallies: &[Tally]) -> Vec<Row> {
+    let by_student: std::collections::HashMap<i64, &Tally> =
+        tallies.iter().map(|t| (t.student_id, t)).collect();
     let mut rows: Vec<Row> = students
         .iter()
         .map(|(id, name)| {
-            let mine = by_student.remove(id).unwrap_or_default();
-            let c = counting(&mine, policy);
+            let t = by_student.get(id).copied();
+            let counted = t.filter(|t| t.total.is_some());
             Row {
                 rank: None,
                 student_id: *id,
                 student: name.clone(),
-                total: c.as_ref().and_then(|c| c.total),
-                attempt: c.as_ref().map(|c| c.number),
-                attempts: mine.len(),
-                job_id: c.as_ref().and_then(|c| c.job_id),
-                version: c.as_ref().and_then(|c| c.version),
-                graded_at: c.as_ref().and_then(|c| c.graded_at.clone()),
-                recording: c
-                    .as_ref()
+                total: counted.and_then(|c| c.total),
+                attempt: counted.and_then(|c| c.number),
+                attempts: t.map_or(0, |t| usize::try_from(t.attempts).unwrap_or(0)),
+                job_id: counted.and_then(|c| c.job_id),
+                version: counted.and_then(|c| c.version),
+                graded_at: counted.and_then(|c| c.graded_at.clone()),
+                recording: counted
                     .and_then(|c| c.job_id)
                     .map(|j| format!("/api/jobs/{j}/recording.csv")),
             }
@@ -166,57 +150,57 @@ pub fn to_csv(rows: &[Row]) -> Result<String, String> {
 mod tests {
     use super::*;
 
-    fn a(student_id: i64, number: i64, total: Option<f64>) -> GradedAttempt {
-        GradedAttempt {
+    fn t(student_id: i64, attempts: i64, counting: Option<(i64, f64)>) -> Tally {
+        Tally {
             student_id,
-            number,
-            job_id: Some(student_id * 100 + number),
-            total,
-            version: Some(1),
+            attempts,
+            number: counting.map(|c| c.0),
+            job_id: counting.map(|c| student_id * 100 + c.0),
+            total: counting.map(|c| c.1),
+            version: counting.map(|_| 1),
             graded_at: None,
         }
     }
 
     #[test]
-    fn best_or_last_and_ranks() {
+    fn ranks_with_ties_and_the_ungraded_last() {
         let students = vec![
             (1, "ann".to_string()),
             (2, "ben".into()),
             (3, "cy".into()),
             (4, "dee".into()),
+            (5, "eve".into()),
         ];
-        let att = vec![
-            a(1, 1, Some(90.0)),
-            a(1, 2, Some(40.0)),
-            a(2, 1, Some(60.0)),
-            a(3, 1, Some(60.0)),
-            a(3, 2, None),
+        // eve tried once and was not graded; dee never tried.
+        let tallies = vec![
+            t(3, 2, Some((1, 60.0))),
+            t(1, 2, Some((1, 90.0))),
+            t(2, 1, Some((1, 60.0))),
+            t(5, 1, None),
         ];
-        let best = build(&students, &att, Policy::Best);
-        let names: Vec<&str> = best.iter().map(|r| r.student.as_str()).collect();
-        assert_eq!(names, ["ann", "ben", "cy", "dee"]);
+        let rows = build(&students, &tallies);
+        let names: Vec<&str> = rows.iter().map(|r| r.student.as_str()).collect();
+        assert_eq!(names, ["ann", "ben", "cy", "dee", "eve"]);
         assert_eq!(
-            best.iter().map(|r| r.rank).collect::<Vec<_>>(),
-            [Some(1), Some(2), Some(2), None]
+            rows.iter().map(|r| r.rank).collect::<Vec<_>>(),
+            [Some(1), Some(2), Some(2), None, None]
         );
         assert_eq!(
-            (best[0].total, best[0].attempt, best[0].attempts),
+            (rows[0].total, rows[0].attempt, rows[0].attempts),
             (Some(90.0), Some(1), 2)
         );
-        let last = build(&students, &att, Policy::Last);
-        assert_eq!(last[2].student, "ann");
-        assert_eq!((last[2].total, last[2].attempt), (Some(40.0), Some(2)));
-        // cy's last attempt could not be graded: the last graded one counts.
         assert_eq!(
-            last.iter().find(|r| r.student == "cy").unwrap().attempt,
-            Some(1)
+            rows[0].recording.as_deref(),
+            Some("/api/jobs/101/recording.csv")
         );
-        let csv = to_csv(&best).unwrap();
+        assert_eq!((rows[4].attempts, rows[4].attempt), (1, None));
+        let csv = to_csv(&rows).unwrap();
         assert_eq!(
             csv.lines().next().unwrap(),
             "rank,student,total,attempt,attempts,job_id,version,graded_at"
         );
         assert_eq!(csv.lines().nth(1).unwrap(), "1,ann,90.00,1,2,101,1,");
         assert_eq!(csv.lines().nth(4).unwrap(), ",dee,,,0,,,");
+        assert_eq!(csv.lines().nth(5).unwrap(), ",eve,,,1,,,");
     }
 }

@@ -1,7 +1,7 @@
 //! Assignments, attempts and grades in SQLite (migrations/0002_grading.sql).
 
 use super::assignment::Assignment;
-use super::gradebook::{GradedAttempt, Policy};
+use super::gradebook::{Policy, Tally};
 use super::score::Score;
 use super::Report;
 use crate::db;
@@ -296,13 +296,18 @@ pub async fn insert_grade(
     .bind(first)
     .fetch_optional(&mut *tx)
     .await?;
-    // The attempt points at its current grade, so that reads take one row.
+    // The attempt points at its current grade, and carries what the gradebook
+    // reads of it, so that reads take one narrow row.
     if let Some(id) = id {
-        sqlx::query("UPDATE attempts SET grade_id = ? WHERE id = ?")
-            .bind(id)
-            .bind(attempt_id)
-            .execute(&mut *tx)
-            .await?;
+        sqlx::query(
+            "UPDATE attempts SET grade_id = g.id, total = g.total, grade_version = g.version,
+                 graded_at = g.graded_at
+             FROM grades g WHERE g.id = ?1 AND attempts.id = ?2",
+        )
+        .bind(id)
+        .bind(attempt_id)
+        .execute(&mut *tx)
+        .await?;
     }
     tx.commit().await?;
     Ok(id.is_some())
@@ -541,34 +546,56 @@ fn grade_row(t: GradeTuple) -> ApiResult<GradeRow> {
     })
 }
 
-/// The current grade of each attempt of an assignment, for the gradebook.
-pub async fn gradebook_attempts(
+/// Each student's tally of an assignment (how many attempts, and the one that
+/// counts under `policy`), one row per student who made an attempt; with
+/// `student`, that student's only.
+pub async fn gradebook_tallies(
     pool: &SqlitePool,
     assignment_id: i64,
     student: Option<i64>,
-) -> ApiResult<Vec<GradedAttempt>> {
-    Ok(
-        sqlx::query_as::<_, GradedAttempt>(&gradebook_sql(student.is_some()))
-            .bind(assignment_id)
-            .bind(student)
-            .fetch_all(pool)
-            .await?,
-    )
+    policy: Policy,
+) -> ApiResult<Vec<Tally>> {
+    let mut rows = sqlx::query_as::<_, Tally>(&gradebook_sql(student.is_some(), policy))
+        .bind(assignment_id)
+        .bind(student)
+        .fetch_all(pool)
+        .await?;
+    // No graded attempt: nothing counts (the row's other columns are any attempt's).
+    for r in rows.iter_mut().filter(|r| r.total.is_none()) {
+        (r.number, r.job_id, r.version, r.graded_at) = (None, None, None, None);
+    }
+    Ok(rows)
 }
 
-/// The statement of `gradebook_attempts` (?1 assignment, ?2 student): one row per
-/// attempt, its current grade joined through `grade_id`.
-pub fn gradebook_sql(one_student: bool) -> String {
+/// The statement of `gradebook_tallies` (?1 assignment, ?2 student). The attempts
+/// carry their current grade's total, version and time, so both passes read the
+/// covering index `attempts_gradebook` and no grade row. SQLite takes a grouped
+/// query's bare columns from the row that gives its one `MIN` or `MAX`
+/// (sqlite.org/lang_select.html, "bare columns in an aggregate query").
+pub fn gradebook_sql(one_student: bool, policy: Policy) -> String {
     let filter = if one_student {
-        "t.student_id = ?2 AND t.assignment_id = ?1"
+        "t.assignment_id = ?1 AND t.student_id = ?2"
     } else {
         "t.assignment_id = ?1"
     };
-    format!(
-        "SELECT t.student_id, t.number, t.job_id, g.total, g.version, g.graded_at
-         FROM attempts t LEFT JOIN grades g ON g.id = t.grade_id
-         WHERE {filter} ORDER BY t.id"
-    )
+    let cols = "t.job_id, t.total, t.grade_version AS version, t.graded_at";
+    match policy {
+        // The highest total; on a tie the earlier attempt (the lowest number).
+        Policy::Best => format!(
+            "WITH b AS (SELECT t.student_id, COUNT(*) AS n, MAX(t.total) AS best
+                 FROM attempts t INDEXED BY attempts_gradebook WHERE {filter} GROUP BY t.student_id)
+             SELECT b.student_id, b.n AS attempts, MIN(t.number) AS number, {cols}
+             FROM b LEFT JOIN attempts t INDEXED BY attempts_gradebook
+               ON t.assignment_id = ?1 AND t.student_id = b.student_id AND t.total = b.best
+             GROUP BY b.student_id"
+        ),
+        // The graded attempt with the highest number.
+        Policy::Last => format!(
+            "SELECT t.student_id, COUNT(*) AS attempts,
+                 MAX(CASE WHEN t.total IS NOT NULL THEN t.number END) AS number, {cols}
+             FROM attempts t INDEXED BY attempts_gradebook WHERE {filter} GROUP BY t.student_id"
+        ),
+    }
 }
 
 /// The statement of `students`.
