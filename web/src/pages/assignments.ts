@@ -1,7 +1,7 @@
 // Assignments: the experiment every attempt runs, the rules, and the
 // criteria it is graded by (a metric, a threshold or a scoring band, a weight).
 
-import { api, type Course } from "../api";
+import { allPages, api, type CourseItem } from "../api";
 import { assignmentName, loadAssignments, type Assignment, type AssignmentSpec, type Criterion } from "../assignments-api";
 import type { Ctx } from "../main";
 import { field, fmtTime, fromLocalInput, h, numberInput, select, showError, showOk, statusBox, table, toLocalInput, handler } from "../ui";
@@ -79,7 +79,7 @@ export async function assignmentsPage(root: HTMLElement, _ctx: Ctx): Promise<voi
   root.append(h("h1", {}, "Assignments"));
   const status = statusBox();
   const listBox = h("div", {}, h("p", {}, "Loading…"));
-  const courses = await api<Course[]>("GET", "/api/courses");
+  const courses = await allPages<CourseItem>("/api/courses");
 
 
   // --- the form (create, or edit the one picked from the list)

@@ -1,4 +1,4 @@
-import { api, finished, type Job, type Rig, type Slot } from "../api";
+import { api, apiPage, finished, type Job, type Page, type Rig, type Slot } from "../api";
 import { assignmentName, loadAssignments, type StudentGrade } from "../assignments-api";
 import type { Ctx } from "../main";
 import { badge, fmt, fmtTime, h, showError, statusBox, table } from "../ui";
@@ -50,22 +50,42 @@ export async function dashboardPage(root: HTMLElement, ctx: Ctx): Promise<void> 
     h("div", { class: "grid" }, jobsBox, bookBox, asgBox),
   );
 
+  // The list comes a page at a time (docs/api.md "Pages"): the newest page, and as
+  // many older ones as the user asked for, all refreshed together so that a job
+  // that moves down a page is never lost between them.
   let timer = 0;
-  const refreshJobs = async () => {
+  let pages = 1;
+  const more = h("button", { type: "button", class: "secondary small", hidden: true }, "Show older experiments");
+  more.addEventListener("click", () => {
+    pages += 1;
+    void refreshJobs(true);
+  });
+  const refreshJobs = async (force = false) => {
     if (left) return;
     try {
-      const jobs = await api<Job[]>("GET", "/api/jobs?limit=50");
+      const jobs: Job[] = [];
+      let next: number | null = null;
+      for (let i = 0; i < pages; i++) {
+        const p: Page<Job> = await apiPage<Job>("/api/jobs?limit=50", next);
+        jobs.push(...p.items);
+        next = p.next;
+        if (next === null) break;
+      }
       // Never rebuild the table under a keyboard user's focus.
-      if (jobsList.contains(document.activeElement)) {
+      if (!force && jobsList.contains(document.activeElement)) {
+        clearTimeout(timer);
         timer = window.setTimeout(() => void refreshJobs(), 2000);
         return;
       }
+      more.hidden = next === null;
       jobsList.replaceChildren(
         jobs.length
           ? table(["Job", "Submitted", "Target", "Configuration", "Status", "Queue position", ""], jobs.map(jobRow))
           : h("p", {}, "No experiments yet."),
+        more,
       );
       const active = jobs.some((j) => j.status === "queued" || j.status === "running");
+      clearTimeout(timer);
       timer = window.setTimeout(() => void refreshJobs(), active ? 2000 : 10000);
     } catch (e) {
       showError(jobsList, e);

@@ -1,13 +1,13 @@
 // The rig timetable: slots per rig (create, move, delete) and who booked them.
 
-import { api, type Course, type Slot } from "../api";
+import { allPages, api, type CourseItem, type Slot } from "../api";
 import type { Ctx } from "../main";
 import { field, fmtTime, fromLocalInput, h, select, showError, showOk, statusBox, table, toLocalInput, handler } from "../ui";
 import { loadRigs } from "./dashboard";
 
 export async function timetablePage(root: HTMLElement, _ctx: Ctx): Promise<void> {
   const rigs = await loadRigs();
-  const courses = await api<Course[]>("GET", "/api/courses");
+  const courses = await allPages<CourseItem>("/api/courses");
   if (rigs.length === 0) {
     root.append(h("h1", {}, "Rig timetable"), h("p", {}, "No rigs are configured."));
     return;
