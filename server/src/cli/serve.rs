@@ -6,6 +6,8 @@
 
 use super::sim_effect::{per_rig, SimEffect};
 use crate::http::state::AppState;
+use crate::lab::accounts::passwords::PasswordPool;
+use crate::lab::accounts::tokens::TokenPolicy;
 use crate::lab::rigs::driver::{EmulatedRig, RigDriver};
 use crate::lab::rigs::rt_rig::RtRig;
 use crate::lab::rigs::{RigSpec, Rigs};
@@ -16,6 +18,7 @@ use rt_loop::daq::sim::SimDaq;
 use rt_loop::effects::Effects;
 use rt_loop::RigParams;
 use std::io::Write;
+use std::net::SocketAddr;
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug, Clone)]
@@ -49,7 +52,20 @@ pub struct Args {
     /// Most jobs one student may have queued on one rig.
     #[arg(long, default_value_t = 5)]
     pub queue_limit: i64,
+    /// Take the client's address (for the login limits) from the last
+    /// `X-Forwarded-For` hop: only behind a reverse proxy that sets it.
+    #[arg(long)]
+    pub forwarded_for: bool,
+    /// Lifetime of a new API token that asks for none (days).
+    #[arg(long, default_value_t = 90, value_parser = clap::value_parser!(i64).range(1..=3650))]
+    pub token_days: i64,
+    /// Longest lifetime an API token may ask for (days).
+    #[arg(long, default_value_t = 365, value_parser = clap::value_parser!(i64).range(1..=3650))]
+    pub token_max_days: i64,
 }
+
+/// How often expired sessions and tokens are deleted (and once at start).
+const PURGE_EVERY: std::time::Duration = std::time::Duration::from_secs(3600);
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let _ = tracing_subscriber::fmt()
@@ -159,11 +175,22 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         tokio::task::spawn_blocking(move || rig_specs(&a, &p)).await??
     };
     let rigs = Rigs::register(&pool, specs).await?;
+    if args.token_days > args.token_max_days {
+        anyhow::bail!("--token-days must be at most --token-max-days");
+    }
     let config = Config {
         queued_limit_rig: args.queue_limit,
         web_dir: args.web_dir.clone(),
+        forwarded_for: args.forwarded_for,
+        tokens: TokenPolicy {
+            default_days: args.token_days,
+            max_days: args.token_max_days,
+        },
         ..Config::default()
     };
+    crate::lab::accounts::tokens::spawn_purger(pool.clone(), PURGE_EVERY);
+    // The dummy hash unknown names are checked against, made before the first login.
+    PasswordPool::global().prepare().await?;
     let state = AppState::new(pool, config, rigs);
     crate::lab::jobs::rig_worker::spawn_all(&state.lab);
     crate::lab::jobs::runner::resume_virtual(&state.lab).await?;
@@ -184,7 +211,8 @@ async fn serve(args: Args) -> anyhow::Result<()> {
     let addr = listener.local_addr()?;
     println!("listening on http://{addr}");
     std::io::stdout().flush()?;
-    axum::serve(listener, crate::http::router(state))
+    let app = crate::http::router(state).into_make_service_with_connect_info::<SocketAddr>();
+    axum::serve(listener, app)
         .with_graceful_shutdown(async {
             let _ = tokio::signal::ctrl_c().await;
         })

@@ -1,21 +1,26 @@
-//! Logging in and out, and API tokens (docs/api.md, "Accounts"): argon2id passwords,
-//! session cookies for the browser (HttpOnly, SameSite=Lax) and bearer API tokens
-//! for scripts.
+//! Logging in and out (docs/api.md, "Accounts"): argon2id passwords checked on the
+//! bounded pool, session cookies for the browser (HttpOnly, SameSite=Lax, `Secure`
+//! behind an https `--public-url`), the login limits per name and client address,
+//! and an admin lifting them.
 
 use crate::http::error::parse_json;
 use crate::http::extract::{secret_from_headers, SESSION_COOKIE};
 use crate::http::state::AppState;
 use crate::lab::accounts::credentials::{
-    issue_credential, password_hash_of, revoke_session, verify_password, SESSION_DAYS,
+    check_login, issue_credential, revoke_secret, SESSION_DAYS,
 };
-use crate::lab::accounts::{users, CurrentUser};
+use crate::lab::accounts::login_throttle::Pause;
+use crate::lab::accounts::{users, CurrentUser, Role};
 use crate::lab::error::{ApiError, ApiResult};
-use axum::extract::State;
+use axum::extract::connect_info::ConnectInfo;
+use axum::extract::{Path, State};
 use axum::http::header::SET_COOKIE;
-use axum::http::{HeaderMap, HeaderValue, StatusCode};
+use axum::http::{Extensions, HeaderMap, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::Deserialize;
+use std::net::{IpAddr, Ipv4Addr, SocketAddr};
+use std::time::Instant;
 
 #[derive(Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -24,47 +29,79 @@ pub struct LoginRequest {
     pub password: String,
 }
 
+/// The client's address: the TCP peer's, or the last `X-Forwarded-For` hop (the
+/// one the reverse proxy added) when the server is told it sits behind one
+/// (`serve --forwarded-for`).
+pub fn client_addr(st: &AppState, headers: &HeaderMap, ext: &Extensions) -> IpAddr {
+    let forwarded = st.config.forwarded_for.then(|| {
+        headers
+            .get_all("x-forwarded-for")
+            .iter()
+            .filter_map(|v| v.to_str().ok())
+            .flat_map(|v| v.split(','))
+            .next_back()
+            .and_then(|a| a.trim().parse::<IpAddr>().ok())
+    });
+    forwarded
+        .flatten()
+        .or_else(|| ext.get::<ConnectInfo<SocketAddr>>().map(|c| c.0.ip()))
+        .unwrap_or(IpAddr::V4(Ipv4Addr::UNSPECIFIED))
+}
+
+/// The session cookie's attributes: `Secure` when the public URL is https.
+fn cookie_attrs(st: &AppState) -> &'static str {
+    if st.config.secure_cookies() {
+        "HttpOnly; Secure; SameSite=Lax; Path=/"
+    } else {
+        "HttpOnly; SameSite=Lax; Path=/"
+    }
+}
+
+/// 429 while the name (from this address) or the address is paused.
+fn paused(pause: Pause) -> ApiError {
+    let (wait, why) = match pause {
+        Pause::Name(w) => (
+            w,
+            "too many wrong passwords for this name from your address",
+        ),
+        Pause::Address(w) => (w, "too many wrong passwords from your address"),
+    };
+    let secs = wait.as_secs_f64().ceil().max(1.0) as u64;
+    ApiError::new(
+        StatusCode::TOO_MANY_REQUESTS,
+        "too_many_attempts",
+        format!("{why}: try again in {secs} s"),
+    )
+    .with_field("password")
+    .with_retry_after(secs)
+}
+
 /// `POST /api/login`
 #[utoipa::path(post, path = "/api/login", request_body = LoginRequest,
-    responses((status = 200, description = "logged in; sets the session cookie"), (status = 401)))]
-pub async fn login(State(st): State<AppState>, body: axum::body::Bytes) -> ApiResult<Response> {
+    responses((status = 200, description = "logged in; sets the session cookie"), (status = 401),
+        (status = 429, description = "paused after wrong passwords; see Retry-After"),
+        (status = 503, description = "too many logins at once; see Retry-After")))]
+pub async fn login(
+    State(st): State<AppState>,
+    headers: HeaderMap,
+    ext: Extensions,
+    body: axum::body::Bytes,
+) -> ApiResult<Response> {
     let req: LoginRequest = parse_json(&body)?;
-    if let Err(wait) = st
-        .login_throttle
-        .check(&req.name, std::time::Instant::now())
-    {
-        return Err(ApiError::new(
-            StatusCode::TOO_MANY_REQUESTS,
-            "too_many_attempts",
-            format!(
-                "too many wrong passwords for this name: try again in {} s",
-                wait.as_secs().max(1)
-            ),
-        )
-        .with_field("password"));
-    }
-    let row = password_hash_of(&st.db, &req.name).await?;
-    // Verify on the blocking pool: argon2 takes tens of ms on purpose.
-    let ok_id = match row {
-        Some((id, hash)) => {
-            let pw = req.password.clone();
-            let ok = tokio::task::spawn_blocking(move || verify_password(&pw, &hash))
-                .await
-                .map_err(ApiError::internal)?;
-            ok.then_some(id)
-        }
-        None => None,
-    };
-    let Some(id) = ok_id else {
-        st.login_throttle
-            .failed(&req.name, std::time::Instant::now());
+    let addr = client_addr(&st, &headers, &ext);
+    st.login_throttle
+        .check(&req.name, addr, Instant::now())
+        .map_err(paused)?;
+    let Some(id) = check_login(&st.db, &req.name, &req.password).await? else {
+        st.login_throttle.failed(&req.name, addr, Instant::now());
         return Err(ApiError::unauthorized("wrong name or password"));
     };
-    st.login_throttle.succeeded(&req.name);
+    st.login_throttle.succeeded(&req.name, addr);
     let (_, secret) = issue_credential(&st.db, id, "session", None).await?;
     let user = users::user_json(&st.db, id).await?;
     let cookie = format!(
-        "{SESSION_COOKIE}={secret}; HttpOnly; SameSite=Lax; Path=/; Max-Age={}",
+        "{SESSION_COOKIE}={secret}; {}; Max-Age={}",
+        cookie_attrs(&st),
         SESSION_DAYS * 86400
     );
     let mut resp = Json(serde_json::json!({ "user": user })).into_response();
@@ -75,7 +112,8 @@ pub async fn login(State(st): State<AppState>, body: axum::body::Bytes) -> ApiRe
     Ok(resp)
 }
 
-/// `POST /api/logout`
+/// `POST /api/logout`: the credential of the request ends (the session, or the
+/// bearer token).
 #[utoipa::path(post, path = "/api/logout", responses((status = 204)))]
 pub async fn logout(
     State(st): State<AppState>,
@@ -83,9 +121,9 @@ pub async fn logout(
     headers: HeaderMap,
 ) -> ApiResult<Response> {
     if let Some(secret) = secret_from_headers(&headers) {
-        revoke_session(&st.db, &secret).await?;
+        revoke_secret(&st.db, &secret).await?;
     }
-    let clear = format!("{SESSION_COOKIE}=; HttpOnly; SameSite=Lax; Path=/; Max-Age=0");
+    let clear = format!("{SESSION_COOKIE}=; {}; Max-Age=0", cookie_attrs(&st));
     let mut resp = StatusCode::NO_CONTENT.into_response();
     resp.headers_mut().insert(
         SET_COOKIE,
@@ -94,33 +132,17 @@ pub async fn logout(
     Ok(resp)
 }
 
-#[derive(Deserialize, Default, utoipa::ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct TokenRequest {
-    #[serde(default)]
-    pub label: Option<String>,
-}
-
-/// `POST /api/tokens`
-#[utoipa::path(post, path = "/api/tokens", request_body = TokenRequest, responses((status = 201)))]
-pub async fn create_token(
+/// `DELETE /api/users/{id}/login-pause`: an admin lifts the pauses wrong passwords
+/// put on that account's name (from every address).
+#[utoipa::path(delete, path = "/api/users/{id}/login-pause",
+    responses((status = 200, description = "`{\"user\": name, \"lifted\": n}`"), (status = 403), (status = 404)))]
+pub async fn lift_login_pause(
     State(st): State<AppState>,
     user: CurrentUser,
-    body: axum::body::Bytes,
-) -> ApiResult<(StatusCode, Json<serde_json::Value>)> {
-    let req: TokenRequest = if body.is_empty() {
-        TokenRequest::default()
-    } else {
-        parse_json(&body)?
-    };
-    if let Some(l) = &req.label {
-        if l.len() > 100 {
-            return Err(ApiError::validation("label", "at most 100 characters"));
-        }
-    }
-    let (id, token) = issue_credential(&st.db, user.id, "token", req.label.as_deref()).await?;
-    Ok((
-        StatusCode::CREATED,
-        Json(serde_json::json!({"id": id, "token": token, "label": req.label})),
-    ))
+    Path(id): Path<i64>,
+) -> ApiResult<Json<serde_json::Value>> {
+    user.require(Role::Admin)?;
+    let name = users::user_json(&st.db, id).await?.name;
+    let lifted = st.login_throttle.lift(&name);
+    Ok(Json(serde_json::json!({"user": name, "lifted": lifted})))
 }

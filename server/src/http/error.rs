@@ -25,7 +25,12 @@ impl IntoResponse for ApiError {
         if let (Some(extra), Some(obj)) = (self.extra, value.as_object_mut()) {
             obj.extend(extra);
         }
-        (self.status, Json(value)).into_response()
+        let mut resp = (self.status, Json(value)).into_response();
+        if let Some(s) = self.retry_after_s {
+            resp.headers_mut()
+                .insert(axum::http::header::RETRY_AFTER, s.into());
+        }
+        resp
     }
 }
 

@@ -15,11 +15,12 @@ pub mod page;
 pub mod rigs;
 pub mod slots;
 pub mod state;
+pub mod tokens;
 pub mod users;
 
 use axum::http::StatusCode;
 use axum::response::{Html, IntoResponse};
-use axum::routing::{any, get, post};
+use axum::routing::{any, delete, get, post};
 use axum::Router;
 use state::AppState;
 use std::path::Path;
@@ -50,7 +51,12 @@ fn api_routes() -> Router<AppState> {
     Router::new()
         .route("/api/login", post(auth::login))
         .route("/api/logout", post(auth::logout))
-        .route("/api/tokens", post(auth::create_token))
+        .route("/api/tokens", post(tokens::create).get(tokens::list))
+        .route("/api/tokens/{id}", delete(tokens::revoke))
+        .route(
+            "/api/users/{id}/login-pause",
+            delete(auth::lift_login_pause),
+        )
         .route("/api/me", get(users::me))
         .route("/api/users", post(users::create).get(users::list))
         .route("/api/courses", post(courses::create).get(courses::list))
@@ -69,7 +75,7 @@ fn api_routes() -> Router<AppState> {
         .route("/api/rigs/{name}/live", get(live::rig_live))
         .route(
             "/api/slots/{id}",
-            axum::routing::delete(slots::delete).patch(slots::move_slot),
+            delete(slots::delete).patch(slots::move_slot),
         )
         .route(
             "/api/slots/{id}/book",

@@ -14,7 +14,10 @@ use utoipa::{Modify, OpenApi};
     paths(
         crate::http::auth::login,
         crate::http::auth::logout,
-        crate::http::auth::create_token,
+        crate::http::auth::lift_login_pause,
+        crate::http::tokens::create,
+        crate::http::tokens::list,
+        crate::http::tokens::revoke,
         crate::http::users::me,
         crate::http::users::create,
         crate::http::users::list,

@@ -15,6 +15,8 @@ pub struct ApiError {
     pub reason: String,
     /// Extra keys merged into the body (e.g. the precheck's simulated run).
     pub extra: Option<serde_json::Map<String, serde_json::Value>>,
+    /// When to try again (s), sent as `Retry-After`.
+    pub retry_after_s: Option<u64>,
 }
 
 /// What handlers return.
@@ -28,7 +30,14 @@ impl ApiError {
             field: None,
             reason: reason.into(),
             extra: None,
+            retry_after_s: None,
         }
+    }
+
+    /// Tell the client when to try again (`Retry-After`, s).
+    pub fn with_retry_after(mut self, seconds: u64) -> Self {
+        self.retry_after_s = Some(seconds);
+        self
     }
 
     /// Attach the field to blame.
@@ -93,6 +102,19 @@ impl ApiError {
 impl From<sqlx::Error> for ApiError {
     fn from(e: sqlx::Error) -> Self {
         Self::internal(format!("database: {e}"))
+    }
+}
+
+impl From<crate::lab::accounts::passwords::PasswordError> for ApiError {
+    fn from(e: crate::lab::accounts::passwords::PasswordError) -> Self {
+        use crate::lab::accounts::passwords::PasswordError;
+        match e {
+            PasswordError::Busy(b) => {
+                Self::new(StatusCode::SERVICE_UNAVAILABLE, "busy", e.to_string())
+                    .with_retry_after(b.retry_after_s)
+            }
+            PasswordError::Internal(why) => Self::internal(why),
+        }
     }
 }
 

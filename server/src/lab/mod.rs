@@ -31,6 +31,22 @@ pub struct Config {
     pub virtual_workers: usize,
     /// The web UI's built files.
     pub web_dir: PathBuf,
+    /// `--public-url`'s origin (`https://lab.example.edu`): the origin a browser's
+    /// state-changing requests must come from, and `Secure` cookies when https.
+    pub public_origin: Option<String>,
+    /// API token lifetimes (`--token-days`, `--token-max-days`).
+    pub tokens: accounts::tokens::TokenPolicy,
+    /// Take the client's address from `X-Forwarded-For` (behind a reverse proxy).
+    pub forwarded_for: bool,
+}
+
+impl Config {
+    /// Whether cookies get `Secure`: the public URL is https.
+    pub fn secure_cookies(&self) -> bool {
+        self.public_origin
+            .as_deref()
+            .is_some_and(|o| o.starts_with("https://"))
+    }
 }
 
 impl Default for Config {
@@ -43,6 +59,9 @@ impl Default for Config {
             queued_limit_virtual: 50,
             virtual_workers: cores.saturating_sub(1).max(1),
             web_dir: PathBuf::from("web/dist"),
+            public_origin: None,
+            tokens: Default::default(),
+            forwarded_for: false,
         }
     }
 }

@@ -332,7 +332,10 @@ export interface paths {
         };
         get?: never;
         put?: never;
-        /** `POST /api/logout` */
+        /**
+         * `POST /api/logout`: the credential of the request ends (the session, or the
+         *     bearer token).
+         */
         post: operations["logout"];
         delete?: never;
         options?: never;
@@ -489,11 +492,29 @@ export interface paths {
             path?: never;
             cookie?: never;
         };
-        get?: never;
+        /** `GET /api/tokens`: the caller's live tokens (never their secrets). */
+        get: operations["tokens_list"];
         put?: never;
         /** `POST /api/tokens` */
-        post: operations["create_token"];
+        post: operations["tokens_create"];
         delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/tokens/{id}": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        post?: never;
+        /** `DELETE /api/tokens/{id}`: the owner, or an admin for anyone's. */
+        delete: operations["revoke"];
         options?: never;
         head?: never;
         patch?: never;
@@ -512,6 +533,26 @@ export interface paths {
         /** `POST /api/users`: instructors create students; admins anyone. */
         post: operations["users_create"];
         delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/users/{id}/login-pause": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        post?: never;
+        /**
+         * `DELETE /api/users/{id}/login-pause`: an admin lifts the pauses wrong passwords
+         *     put on that account's name (from every address).
+         */
+        delete: operations["lift_login_pause"];
         options?: never;
         head?: never;
         patch?: never;
@@ -607,7 +648,22 @@ export interface components {
             start: string;
             student?: string | null;
         };
+        /** @description A token as its owner sees it (never its secret). */
+        TokenInfo: {
+            created_at: string;
+            expires_at?: string | null;
+            /** Format: int64 */
+            id: number;
+            label?: string | null;
+            last_used_at?: string | null;
+        };
         TokenRequest: {
+            /**
+             * Format: int64
+             * @description Lifetime in days (1 to the server's maximum, 365 unless `--token-max-days`);
+             *     the server's default (90 unless `--token-days`) when absent.
+             */
+            expires_in_days?: number | null;
             label?: string | null;
         };
         /** @description A user as the API shows it. */
@@ -1391,6 +1447,20 @@ export interface operations {
                 };
                 content?: never;
             };
+            /** @description paused after wrong passwords; see Retry-After */
+            429: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+            /** @description too many logins at once; see Retry-After */
+            503: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
         };
     };
     logout: {
@@ -1706,7 +1776,26 @@ export interface operations {
             };
         };
     };
-    create_token: {
+    tokens_list: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["TokenInfo"][];
+                };
+            };
+        };
+    };
+    tokens_create: {
         parameters: {
             query?: never;
             header?: never;
@@ -1719,7 +1808,39 @@ export interface operations {
             };
         };
         responses: {
+            /** @description the token (shown once), its id and expiry */
             201: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+        };
+    };
+    revoke: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path: {
+                id: number;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            204: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+            404: {
                 headers: {
                     [name: string]: unknown;
                 };
@@ -1774,6 +1895,38 @@ export interface operations {
                 content?: never;
             };
             409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+        };
+    };
+    lift_login_pause: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path: {
+                id: number;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description `{"user": name, "lifted": n}` */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+            403: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+            404: {
                 headers: {
                     [name: string]: unknown;
                 };

@@ -1,17 +1,12 @@
-//! Who is asking: argon2id passwords, session cookies for the browser (HttpOnly,
-//! SameSite=Lax) and bearer API tokens for scripts. Only the SHA-256 of a session
-//! or token secret is stored, so a leaked database reveals no usable credential.
+//! Who is asking: roles, the caller found by a session cookie (browser) or a bearer
+//! API token (scripts), and the password checks behind a login. The credentials
+//! themselves (stored as SHA-256, expiring, revocable) are `tokens`; password hashing
+//! runs on the bounded pool of `passwords`.
 
-use crate::db;
+use super::passwords;
+use super::tokens::{self, Kind, TokenPolicy};
 use crate::lab::error::{ApiError, ApiResult};
-use argon2::password_hash::{
-    rand_core::OsRng, PasswordHash, PasswordHasher, PasswordVerifier, SaltString,
-};
-use argon2::Argon2;
-use base64::Engine;
-use rand::RngCore;
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
 /// How long a session lasts.
 pub const SESSION_DAYS: i64 = 7;
@@ -75,84 +70,53 @@ impl CurrentUser {
     }
 }
 
-/// Look a session or token secret up.
+/// Look a session or token secret up (and note its use); `None` if it is unknown,
+/// expired or revoked.
 pub async fn user_for_secret(
     db: &sqlx::SqlitePool,
     secret: &str,
 ) -> ApiResult<Option<CurrentUser>> {
-    let row: Option<(i64, String, String)> = sqlx::query_as(
-        "SELECT u.id, u.name, u.role FROM credentials c JOIN users u ON u.id = c.user_id
-         WHERE c.secret_sha256 = ? AND (c.expires_at IS NULL OR c.expires_at > ?)",
-    )
-    .bind(sha256_hex(secret))
-    .bind(db::now())
-    .fetch_optional(db)
-    .await?;
-    row.map(|(id, name, role)| {
-        let role = role.parse().map_err(ApiError::internal)?;
-        Ok(CurrentUser { id, name, role })
-    })
-    .transpose()
-}
-
-pub fn sha256_hex(s: &str) -> String {
-    hex::encode(Sha256::digest(s.as_bytes()))
-}
-
-/// A fresh random secret (256 bits, URL-safe).
-fn new_secret(prefix: &str) -> String {
-    let mut b = [0u8; 32];
-    rand::thread_rng().fill_bytes(&mut b);
-    format!(
-        "{prefix}{}",
-        base64::engine::general_purpose::URL_SAFE_NO_PAD.encode(b)
-    )
-}
-
-/// Hash a password with argon2id (the crate's default parameters).
-pub fn hash_password(password: &str) -> Result<String, ApiError> {
-    let salt = SaltString::generate(&mut OsRng);
-    Argon2::default()
-        .hash_password(password.as_bytes(), &salt)
-        .map(|h| h.to_string())
-        .map_err(ApiError::internal)
-}
-
-pub fn verify_password(password: &str, hash: &str) -> bool {
-    PasswordHash::new(hash)
-        .map(|h| {
-            Argon2::default()
-                .verify_password(password.as_bytes(), &h)
-                .is_ok()
+    tokens::lookup(db, secret)
+        .await?
+        .map(|f| {
+            let role = f.role.parse().map_err(ApiError::internal)?;
+            Ok(CurrentUser {
+                id: f.user_id,
+                name: f.name,
+                role,
+            })
         })
-        .unwrap_or(false)
+        .transpose()
 }
 
-/// Store a new credential for `user_id`; returns (row id, secret).
+pub use super::tokens::sha256_hex;
+
+/// Hash a password with argon2id on this thread (the CLI and the benchmarks; the
+/// server hashes on the bounded pool, `passwords::PasswordPool`).
+pub fn hash_password(password: &str) -> Result<String, ApiError> {
+    Ok(passwords::hash_blocking(password)?)
+}
+
+/// Check a password against a stored hash on this thread.
+pub fn verify_password(password: &str, hash: &str) -> bool {
+    passwords::verify_blocking(password, hash)
+}
+
+/// Store a new credential (`"session"` or `"token"`) for `user_id` with its kind's
+/// default lifetime (a session `SESSION_DAYS`, a token the default of
+/// `TokenPolicy`); returns (row id, secret).
 pub async fn issue_credential(
     db: &sqlx::SqlitePool,
     user_id: i64,
     kind: &str,
     label: Option<&str>,
 ) -> ApiResult<(i64, String)> {
-    let secret = new_secret(if kind == "token" { "cpl_" } else { "" });
-    let expires = (kind == "session").then(|| {
-        db::fmt_time(time::OffsetDateTime::now_utc() + time::Duration::days(SESSION_DAYS))
-    });
-    let id = sqlx::query(
-        "INSERT INTO credentials (user_id, kind, secret_sha256, label, created_at, expires_at)
-         VALUES (?, ?, ?, ?, ?, ?)",
-    )
-    .bind(user_id)
-    .bind(kind)
-    .bind(sha256_hex(&secret))
-    .bind(label)
-    .bind(db::now())
-    .bind(expires)
-    .execute(db)
-    .await?
-    .last_insert_rowid();
-    Ok((id, secret))
+    let (kind, days) = if kind == "token" {
+        (Kind::Token, TokenPolicy::default().default_days)
+    } else {
+        (Kind::Session, SESSION_DAYS)
+    };
+    Ok(tokens::issue(db, user_id, kind, label, time::Duration::days(days)).await?)
 }
 
 /// The id and password hash of the account called `name`, if there is one.
@@ -168,11 +132,22 @@ pub async fn password_hash_of(
     )
 }
 
-/// End the session whose secret this is (an API token is left alone).
-pub async fn revoke_session(db: &sqlx::SqlitePool, secret: &str) -> ApiResult<()> {
-    sqlx::query("DELETE FROM credentials WHERE secret_sha256 = ? AND kind = 'session'")
-        .bind(sha256_hex(secret))
-        .execute(db)
+/// Check a login: the account's id if `password` is right. An unknown name is
+/// checked against a dummy hash, so that it takes as long as a known one (no name
+/// oracle by timing). 503 (`busy`) when the password pool's queue is full.
+pub async fn check_login(
+    db: &sqlx::SqlitePool,
+    name: &str,
+    password: &str,
+) -> ApiResult<Option<i64>> {
+    let (id, hash) = password_hash_of(db, name).await?.unzip();
+    let ok = passwords::PasswordPool::global()
+        .verify(password.to_string(), hash)
         .await?;
-    Ok(())
+    Ok(id.filter(|_| ok))
+}
+
+/// End the credential holding `secret` (a logout): the session, or the bearer token.
+pub async fn revoke_secret(db: &sqlx::SqlitePool, secret: &str) -> ApiResult<()> {
+    Ok(tokens::revoke_secret(db, secret).await?)
 }

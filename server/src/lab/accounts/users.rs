@@ -1,6 +1,7 @@
 //! Accounts: creating users (the CLI, instructors, admins) and reading them.
 
-use super::credentials::{hash_password, CurrentUser, Role};
+use super::credentials::{CurrentUser, Role};
+use super::passwords::PasswordPool;
 use crate::db;
 use crate::lab::error::{ApiError, ApiResult};
 use serde::Serialize;
@@ -42,7 +43,8 @@ pub fn validate_password(field: &str, pw: &str) -> ApiResult<()> {
     Ok(())
 }
 
-/// Create an account; 409 if the name is taken. Returns its id.
+/// Create an account; 409 if the name is taken. Returns its id. The password is
+/// hashed on the bounded pool (503 `busy` when it is full).
 pub async fn create_user(
     db: &SqlitePool,
     name: &str,
@@ -51,10 +53,18 @@ pub async fn create_user(
 ) -> ApiResult<i64> {
     validate_name("name", name)?;
     validate_password("password", password)?;
-    let pw = password.to_string();
-    let hash = tokio::task::spawn_blocking(move || hash_password(&pw))
-        .await
-        .map_err(ApiError::internal)??;
+    let hash = PasswordPool::global().hash(password.to_string()).await?;
+    insert_user(db, name, &hash, role).await
+}
+
+/// Insert an account with its password hash (in a transaction or not); 409 if the
+/// name is taken. Returns its id.
+pub async fn insert_user<'e>(
+    db: impl sqlx::SqliteExecutor<'e>,
+    name: &str,
+    hash: &str,
+    role: Role,
+) -> ApiResult<i64> {
     let res = sqlx::query(
         "INSERT INTO users (name, role, password_hash, created_at) VALUES (?, ?, ?, ?)",
     )

@@ -63,6 +63,11 @@ impl Server {
         }
     }
 
+    /// The server's process id (to read its memory from /proc).
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
     /// Kill the process at once (SIGKILL: no shutdown handler runs).
     pub fn kill(&mut self) {
         let _ = self.child.kill();
