@@ -105,19 +105,6 @@ impl From<sqlx::Error> for ApiError {
     }
 }
 
-impl From<crate::lab::accounts::passwords::PasswordError> for ApiError {
-    fn from(e: crate::lab::accounts::passwords::PasswordError) -> Self {
-        use crate::lab::accounts::passwords::PasswordError;
-        match e {
-            PasswordError::Busy(b) => {
-                Self::new(StatusCode::SERVICE_UNAVAILABLE, "busy", e.to_string())
-                    .with_retry_after(b.retry_after_s)
-            }
-            PasswordError::Internal(why) => Self::internal(why),
-        }
-    }
-}
-
 impl std::fmt::Display for ApiError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match &self.field {

@@ -20,6 +20,7 @@ mod grading_cli;
 mod grading_gradebook;
 mod grading_metrics;
 mod grading_paper;
+mod layers;
 mod login_memory;
 mod openapi_document;
 mod query_plans;

@@ -241,6 +241,20 @@ impl PasswordPool {
     }
 }
 
+/// A full pool is a 503 with `Retry-After`; anything else is the server's fault.
+impl From<PasswordError> for crate::lab::error::ApiError {
+    fn from(e: PasswordError) -> Self {
+        use crate::lab::error::ApiError;
+        match e {
+            PasswordError::Busy(b) => {
+                ApiError::new(http::StatusCode::SERVICE_UNAVAILABLE, "busy", e.to_string())
+                    .with_retry_after(b.retry_after_s)
+            }
+            PasswordError::Internal(why) => ApiError::internal(why),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
