@@ -52,6 +52,12 @@ pub struct Args {
     /// Most jobs one student may have queued on one rig.
     #[arg(long, default_value_t = 5)]
     pub queue_limit: i64,
+    /// The URL users reach the lab at, e.g. `https://lab.example.edu` behind a TLS
+    /// reverse proxy: state-changing browser requests must come from its origin, and
+    /// an https URL makes the session cookie `Secure`. Without it the Origin must
+    /// match the request's Host.
+    #[arg(long, value_name = "URL")]
+    pub public_url: Option<String>,
     /// Take the client's address (for the login limits) from the last
     /// `X-Forwarded-For` hop: only behind a reverse proxy that sets it.
     #[arg(long)]
@@ -175,12 +181,19 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         tokio::task::spawn_blocking(move || rig_specs(&a, &p)).await??
     };
     let rigs = Rigs::register(&pool, specs).await?;
+    let public_origin = args
+        .public_url
+        .as_deref()
+        .map(crate::http::csrf::origin_of)
+        .transpose()
+        .map_err(|e| anyhow::anyhow!("--public-url: {e}"))?;
     if args.token_days > args.token_max_days {
         anyhow::bail!("--token-days must be at most --token-max-days");
     }
     let config = Config {
         queued_limit_rig: args.queue_limit,
         web_dir: args.web_dir.clone(),
+        public_origin,
         forwarded_for: args.forwarded_for,
         tokens: TokenPolicy {
             default_days: args.token_days,

@@ -4,12 +4,13 @@
 //! and never slows the loop or the other viewers.
 
 use crate::http::state::AppState;
+use crate::http::ws_limits;
 use crate::lab::accounts::CurrentUser;
 use crate::lab::error::{ApiError, ApiResult};
 use crate::lab::jobs::{access, view, JobStatus};
 use crate::lab::live::{Frame, LiveJob};
 use crate::lab::rigs::queue;
-use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
+use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, Query, State};
 use axum::response::Response;
 use serde::Deserialize;
@@ -36,24 +37,32 @@ pub async fn job_live(
             return Err(ApiError::validation("since", "must be a run time >= 0 s"));
         }
     }
-    Ok(ws.on_upgrade(move |socket| async move {
+    let slot = st.live_connections.acquire(user.id);
+    Ok(ws_limits::limit(ws).on_upgrade(move |socket| async move {
         let mut socket = socket;
-        let _ = follow_job(&st, &mut socket, id, q.since).await;
-        let _ = socket.send(Message::Close(None)).await;
+        let stop = match slot {
+            Ok(_slot) => follow_job(&st, &mut socket, id, q.since).await,
+            Err(frame) => Err(Some(frame)),
+        };
+        let _ = socket.send(Message::Close(stop.err().flatten())).await;
     }))
 }
 
-async fn send_json(socket: &mut WebSocket, v: serde_json::Value) -> Result<(), ()> {
+/// Why a stream ends early: the viewer left (`None`), or broke a limit and is
+/// closed with this frame.
+type Stop = Option<CloseFrame>;
+
+async fn send_json(socket: &mut WebSocket, v: serde_json::Value) -> Result<(), Stop> {
     socket
         .send(Message::Text(v.to_string().into()))
         .await
-        .map_err(|_| ())
+        .map_err(|_| None)
 }
 
 /// Send one frame's JSON text.
-async fn send_frame(socket: &mut WebSocket, f: Frame) -> Result<(), ()> {
-    let text = Utf8Bytes::try_from(f.json).map_err(|_| ())?;
-    socket.send(Message::Text(text)).await.map_err(|_| ())
+async fn send_frame(socket: &mut WebSocket, f: Frame) -> Result<(), Stop> {
+    let text = Utf8Bytes::try_from(f.json).map_err(|_| None)?;
+    socket.send(Message::Text(text)).await.map_err(|_| None)
 }
 
 /// Stream one job from wherever it is until its end.
@@ -62,7 +71,7 @@ async fn follow_job(
     socket: &mut WebSocket,
     id: i64,
     since: Option<f64>,
-) -> Result<(), ()> {
+) -> Result<(), Stop> {
     let mut last_queued: Option<serde_json::Value> = None;
     loop {
         if let Some(live) = st.live.get(id) {
@@ -80,8 +89,8 @@ async fn follow_job(
         }
         let job = view::job_value(&st.lab, id)
             .await
-            .map_err(|_| ())?
-            .ok_or(())?;
+            .map_err(|_| None)?
+            .ok_or(None)?;
         let status = job.get("status").and_then(|s| s.as_str());
         match status.and_then(|s| s.parse::<JobStatus>().ok()) {
             Some(JobStatus::Queued) => {
@@ -100,8 +109,8 @@ async fn follow_job(
     }
     let job = view::job_value(&st.lab, id)
         .await
-        .map_err(|_| ())?
-        .ok_or(())?;
+        .map_err(|_| None)?
+        .ok_or(None)?;
     let status = job["status"].clone();
     send_json(
         socket,
@@ -111,13 +120,10 @@ async fn follow_job(
 }
 
 /// Sleep, but notice a viewer that leaves.
-async fn wait_or_closed(socket: &mut WebSocket, d: Duration) -> Result<(), ()> {
+async fn wait_or_closed(socket: &mut WebSocket, d: Duration) -> Result<(), Stop> {
     tokio::select! {
         _ = tokio::time::sleep(d) => Ok(()),
-        msg = socket.recv() => match msg {
-            Some(Ok(Message::Close(_))) | None | Some(Err(_)) => Err(()),
-            _ => Ok(()),
-        },
+        msg = socket.recv() => ws_limits::from_viewer(msg),
     }
 }
 
@@ -126,7 +132,7 @@ async fn forward_frames(
     socket: &mut WebSocket,
     live: &LiveJob,
     since: Option<f64>,
-) -> Result<(), ()> {
+) -> Result<(), Stop> {
     // Subscribe first, then replay: nothing falls between the two.
     let (mut rx, mut ended) = live.subscribe();
     let mut last_t = f64::NEG_INFINITY;
@@ -160,10 +166,7 @@ async fn forward_frames(
                 Err(broadcast::error::RecvError::Closed) => return Ok(()),
             },
             _ = ended.changed() => {}
-            msg = socket.recv() => match msg {
-                Some(Ok(Message::Close(_))) | None | Some(Err(_)) => return Err(()),
-                _ => {}
-            },
+            msg = socket.recv() => ws_limits::from_viewer(msg)?,
         }
     }
 }
@@ -180,9 +183,11 @@ pub async fn rig_live(
         .get(&name)
         .ok_or_else(|| ApiError::not_found("rig"))?;
     let mut status = rig.status.subscribe();
-    Ok(ws.on_upgrade(move |socket| async move {
+    let slot = st.live_connections.acquire(user.id);
+    Ok(ws_limits::limit(ws).on_upgrade(move |socket| async move {
         let mut socket = socket;
-        let _: Result<(), ()> = async {
+        let stop: Result<(), Stop> = async {
+            let _slot = slot.map_err(Some)?;
             loop {
                 let now = status.borrow_and_update().clone();
                 let queued = queue::queued_count(&st.db, &name).await.unwrap_or(0);
@@ -202,16 +207,13 @@ pub async fn rig_live(
                     }
                 }
                 tokio::select! {
-                    r = status.changed() => if r.is_err() { return Err(()) },
+                    r = status.changed() => if r.is_err() { return Err(None) },
                     _ = tokio::time::sleep(Duration::from_secs(2)) => {},
-                    msg = socket.recv() => match msg {
-                        Some(Ok(Message::Close(_))) | None | Some(Err(_)) => return Err(()),
-                        _ => {}
-                    },
+                    msg = socket.recv() => ws_limits::from_viewer(msg)?,
                 }
             }
         }
         .await;
-        let _ = socket.send(Message::Close(None)).await;
+        let _ = socket.send(Message::Close(stop.err().flatten())).await;
     }))
 }

@@ -4,11 +4,13 @@
 
 pub mod auth;
 pub mod courses;
+pub mod csrf;
 pub mod diagnosis;
 pub mod error;
 pub mod extract;
 pub mod grading;
 pub mod jobs;
+pub mod json_errors;
 pub mod live;
 pub mod openapi;
 pub mod page;
@@ -17,6 +19,7 @@ pub mod slots;
 pub mod state;
 pub mod tokens;
 pub mod users;
+pub mod ws_limits;
 
 use axum::http::StatusCode;
 use axum::response::{Html, IntoResponse};
@@ -27,14 +30,22 @@ use std::path::Path;
 use tower_http::compression::CompressionLayer;
 use tower_http::services::{ServeDir, ServeFile};
 
-/// The whole application.
+/// The whole application. Around the routes, innermost first: the cross-site
+/// check (before any handler runs), the rewrite of the framework's plain-text
+/// errors into the JSON shape, and compression (outermost, so that the rewrite
+/// reads plain bodies).
 pub fn router(state: AppState) -> Router {
     let web_dir = state.config.web_dir.clone();
+    let origins = csrf::OriginPolicy {
+        public_origin: state.config.public_origin.clone(),
+    };
     api_routes()
         .merge(extra_routes())
         .route("/api/openapi.json", get(openapi::document))
         .route("/api/{*rest}", any(api_not_found))
         .fallback_service(web(&web_dir))
+        .layer(axum::middleware::from_fn_with_state(origins, csrf::check))
+        .layer(axum::middleware::from_fn(json_errors::rewrite))
         .layer(compression())
         .with_state(state)
 }

@@ -1,6 +1,7 @@
 //! What every handler shares: the lab (database, configuration, live streams, rigs,
 //! virtual-run pool) and the HTTP layer's own guards. Only the `http` layer sees it.
 
+use crate::http::ws_limits::LiveConnections;
 use crate::lab::accounts::login_throttle::LoginThrottle;
 use crate::lab::rigs::Rigs;
 use crate::lab::{Config, Lab};
@@ -12,8 +13,10 @@ use std::sync::Arc;
 #[derive(Clone)]
 pub struct AppState {
     pub lab: Lab,
-    /// Wrong passwords per account name, to slow guessing.
+    /// Wrong passwords per account name and client address, to slow guessing.
     pub login_throttle: Arc<LoginThrottle>,
+    /// Open live WebSocket connections per user.
+    pub live_connections: Arc<LiveConnections>,
 }
 
 impl AppState {
@@ -25,6 +28,7 @@ impl AppState {
         Self {
             lab,
             login_throttle: Arc::default(),
+            live_connections: Arc::default(),
         }
     }
 }

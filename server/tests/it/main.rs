@@ -23,5 +23,8 @@ mod login_memory;
 mod openapi_document;
 mod query_plans;
 mod scale_api;
+mod security_csrf;
+mod security_live;
 mod security_login;
 mod security_tokens;
+mod security_transport;
