@@ -63,9 +63,7 @@ pub async fn diagnose_job(
         opts.max_effects = m;
     }
     let job = access::visible_job(&st.db, &user, id).await?;
-    let rec = store::recording(&st.db, id)
-        .await?
-        .ok_or_else(|| ApiError::not_found("recording (yet)"))?;
+    let rec = usable_recording(&st, id).await?;
     // The declared model: the rig's own parameter file, the paper's rig for a
     // virtual run.
     let base = st
@@ -88,12 +86,37 @@ pub async fn diagnose_job(
         .collect();
     Ok(Json(json!({
         "job": id,
-        "report": out.report,
+        "report": serde_json::to_value(&out.report).map_err(unusable)?,
         "summary": out.report.summary(),
         "method": out.method.describe(dt),
         "noise_floor": floors,
         "plot": plot_data(&out.traces),
     })))
+}
+
+/// 422 on `recording`: the recording cannot be diagnosed (not the server's fault).
+fn unusable(why: impl std::fmt::Display) -> ApiError {
+    ApiError::validation(
+        "recording",
+        format!("this recording cannot be diagnosed: {why}"),
+    )
+}
+
+/// The job's recording, or 422 when it does not parse or holds NaN or infinite
+/// values.
+async fn usable_recording(st: &AppState, id: i64) -> ApiResult<rt_loop::recording::Recording> {
+    let (side, csv) = store::recording_texts(&st.db, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("recording (yet)"))?;
+    let rec =
+        rt_loop::recording::Recording::from_reader(&side, csv.as_bytes(), &format!("job {id}"))
+            .map_err(unusable)?;
+    if let Some(t) = crate::lab::bounds::first_non_finite(&rec) {
+        return Err(unusable(format!(
+            "it holds NaN or infinite values from t = {t} s"
+        )));
+    }
+    Ok(rec)
 }
 
 /// The traces decimated for the browser.

@@ -37,17 +37,27 @@ pub async fn create(
     let (s, e) = slots::slot_times(&req.start, &req.end)?;
     let (course_id, student_id) = match (req.course_id, &req.student) {
         (Some(c), None) => {
-            let c = courses::course_json(&st.db, c)
+            let (instructor, _) = courses::course_head(&st.db, c)
                 .await
                 .map_err(|_| ApiError::validation("course_id", "no such course"))?;
-            if !user.is_admin() && c.instructor.id != user.id {
+            if !user.is_admin() && instructor != user.id {
                 return Err(ApiError::validation("course_id", "not a course you teach"));
             }
-            (Some(c.id), None)
+            (Some(c), None)
         }
         (None, Some(name)) => match users::user_id_by_name(&st.db, name).await? {
-            Some((id, Role::Student)) => (None, Some(id)),
-            _ => return Err(ApiError::validation("student", "no such student")),
+            // An instructor gives rig time only to the students of their own courses.
+            Some((id, Role::Student))
+                if user.is_admin() || courses::teaches(&st.db, user.id, id).await? =>
+            {
+                (None, Some(id))
+            }
+            _ => {
+                return Err(ApiError::validation(
+                    "student",
+                    "no such student in a course you teach",
+                ))
+            }
         },
         _ => {
             return Err(ApiError::validation(

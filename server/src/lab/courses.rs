@@ -2,8 +2,9 @@
 //! roster. A course decides who an instructor may see and who may book its slots.
 
 use crate::db;
+use crate::lab::accounts::passwords::PasswordPool;
 use crate::lab::accounts::users::{
-    create_user, user_id_by_name, validate_name, validate_password, User,
+    insert_user, user_id_by_name, validate_name, validate_password, User,
 };
 use crate::lab::accounts::{CurrentUser, Role};
 use crate::lab::error::{ApiError, ApiResult};
@@ -96,13 +97,51 @@ pub async fn access(db: &SqlitePool, user: &CurrentUser, course: i64) -> ApiResu
     }
 }
 
-/// May `user` see the work (jobs, recordings) of `owner`? Themself, an admin, or
-/// an instructor of a course `owner` is in.
-pub async fn may_see_work_of(db: &SqlitePool, user: &CurrentUser, owner: i64) -> ApiResult<bool> {
+/// SQL condition: the instructor bound at `param` (`?1`, `?2`, ...) may see job
+/// `j` of a student. The work belongs to a course: an attempt to its assignment's
+/// course; a practice run (no attempt) to the courses its owner had joined when it
+/// was made. An instructor sees only the work of the courses they teach, so
+/// enrolling a student shows them neither the student's attempts in other courses
+/// nor the runs made before the student joined.
+pub fn instructor_sees_job(param: &str) -> String {
+    format!(
+        "(EXISTS (SELECT 1 FROM attempts a JOIN assignments g ON g.id = a.assignment_id
+            JOIN courses c ON c.id = g.course_id
+            WHERE a.job_id = j.id AND c.instructor_id = {param})
+        OR (NOT EXISTS (SELECT 1 FROM attempts b WHERE b.job_id = j.id)
+            AND EXISTS (SELECT 1 FROM course_members m JOIN courses k ON k.id = m.course_id
+                WHERE m.user_id = j.owner_id AND k.instructor_id = {param}
+                  AND (m.enrolled_at IS NULL OR m.enrolled_at <= j.created_at))))"
+    )
+}
+
+/// Whether instructor ?1 may see job ?2 (`instructor_sees_job`).
+pub fn teaches_job_sql() -> String {
+    format!(
+        "SELECT {} FROM jobs j WHERE j.id = ?2",
+        instructor_sees_job("?1")
+    )
+}
+
+/// May `user` see job `job` owned by `owner` (read, recording, cancel, live)?
+/// Its owner, an admin, or an instructor within the courses they teach.
+pub async fn may_see_job(
+    db: &SqlitePool,
+    user: &CurrentUser,
+    job: i64,
+    owner: i64,
+) -> ApiResult<bool> {
     Ok(match user.role {
         Role::Admin => true,
         _ if owner == user.id => true,
-        Role::Instructor => teaches(db, user.id, owner).await?,
+        Role::Instructor => {
+            let seen: Option<bool> = sqlx::query_scalar(&teaches_job_sql())
+                .bind(user.id)
+                .bind(job)
+                .fetch_optional(db)
+                .await?;
+            seen.unwrap_or(false)
+        }
         Role::Student => false,
     })
 }
@@ -220,12 +259,16 @@ pub async fn course_head(db: &SqlitePool, id: i64) -> ApiResult<(i64, String)> {
     row.ok_or_else(|| ApiError::not_found("course"))
 }
 
-pub async fn enrol(db: &SqlitePool, course: i64, user: i64) -> ApiResult<()> {
-    sqlx::query("INSERT OR IGNORE INTO course_members (course_id, user_id) VALUES (?, ?)")
-        .bind(course)
-        .bind(user)
-        .execute(db)
-        .await?;
+/// Enrol `user` in `course` (from now: `enrolled_at`); nothing if already in it.
+pub async fn enrol<'e>(db: impl sqlx::SqliteExecutor<'e>, course: i64, user: i64) -> ApiResult<()> {
+    sqlx::query(
+        "INSERT OR IGNORE INTO course_members (course_id, user_id, enrolled_at) VALUES (?, ?, ?)",
+    )
+    .bind(course)
+    .bind(user)
+    .bind(db::now())
+    .execute(db)
+    .await?;
     Ok(())
 }
 
@@ -246,6 +289,11 @@ pub struct RosterResult {
     pub enrolled: Vec<String>,
     pub course: Course,
 }
+
+/// Most students one roster import holds. Each new student's password is hashed
+/// (argon2id, tens of ms of one core each, on every core in parallel), so that
+/// 1000 rows take about 20 s on two cores; a bigger class is imported in parts.
+pub const MAX_ROSTER_ROWS: usize = 1000;
 
 /// Parse and check a `name,password` roster; the error names the line.
 fn parse_roster(text: &str) -> ApiResult<Vec<(String, String)>> {
@@ -274,6 +322,12 @@ fn parse_roster(text: &str) -> ApiResult<Vec<(String, String)>> {
             .map_err(|e| ApiError::validation(&field, format!("name: {}", e.reason)))?;
         validate_password(&field, &pw)
             .map_err(|e| ApiError::validation(&field, format!("password: {}", e.reason)))?;
+        if rows.len() == MAX_ROSTER_ROWS {
+            return Err(ApiError::validation(
+                "roster",
+                format!("at most {MAX_ROSTER_ROWS} students per import: split the roster"),
+            ));
+        }
         if rows.iter().any(|(n, _): &(String, String)| *n == name) {
             return Err(ApiError::validation(
                 &field,
@@ -289,7 +343,11 @@ fn parse_roster(text: &str) -> ApiResult<Vec<(String, String)>> {
 }
 
 /// Import a `name,password` roster into a course: every row is checked (against
-/// the database too) before any account is created; existing students are enrolled.
+/// the database too) before any account is created; existing students are
+/// enrolled. The new students' passwords are hashed first, in parallel on the
+/// password pool and outside the transaction (which would hold SQLite's write lock
+/// meanwhile); then one transaction creates and enrols everyone: all or nothing,
+/// also when the client gives up half-way (the dropped future rolls it back).
 pub async fn import_roster(db: &SqlitePool, id: i64, text: &str) -> ApiResult<RosterResult> {
     let rows = parse_roster(text)?;
     // Check every row against the database before creating anything.
@@ -306,19 +364,34 @@ pub async fn import_roster(db: &SqlitePool, id: i64, text: &str) -> ApiResult<Ro
         }
         existing.push(found.map(|(uid, _)| uid));
     }
+    let new_passwords: Vec<String> = rows
+        .iter()
+        .zip(&existing)
+        .filter(|(_, found)| found.is_none())
+        .map(|((_, pw), _)| pw.clone())
+        .collect();
+    let mut hashes = PasswordPool::global()
+        .hash_many(new_passwords)
+        .await?
+        .into_iter();
+    let mut tx = db.begin().await?;
     let mut created = Vec::new();
     let mut enrolled = Vec::new();
-    for ((name, pw), found) in rows.iter().zip(existing) {
+    for ((name, _), found) in rows.iter().zip(existing) {
         let uid = match found {
             Some(uid) => uid,
             None => {
+                let hash = hashes
+                    .next()
+                    .ok_or_else(|| ApiError::internal("a roster hash is missing"))?;
                 created.push(name.clone());
-                create_user(db, name, pw, Role::Student).await?
+                insert_user(&mut *tx, name, &hash, Role::Student).await?
             }
         };
-        enrol(db, id, uid).await?;
+        enrol(&mut *tx, id, uid).await?;
         enrolled.push(name.clone());
     }
+    tx.commit().await?;
     Ok(RosterResult {
         created,
         enrolled,

@@ -96,6 +96,10 @@ fn statements() -> Vec<(String, String)> {
         server::lab::courses::MEMBERS_SQL.into(),
     ));
     v.push(("teaches".into(), server::lab::courses::TEACHES_SQL.into()));
+    v.push((
+        "job seen by an instructor".into(),
+        server::lab::courses::teaches_job_sql(),
+    ));
     v
 }
 

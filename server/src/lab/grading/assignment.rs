@@ -244,17 +244,11 @@ impl Assignment {
                 "assignments are gantry, inverted or swing_up",
             ));
         }
-        if !(self.duration_s.is_finite()
-            && self.duration_s > 0.0
-            && self.duration_s <= MAX_DURATION_S)
-        {
-            return Err(e(
-                "duration_s",
-                &format!("must be in (0, {MAX_DURATION_S}] s"),
-            ));
-        }
+        crate::lab::bounds::run_duration(self.duration_s, MAX_DURATION_S)
+            .map_err(|(f, r)| AssignmentError::new(f, r))?;
         self.reference
             .validate()
+            .and_then(|()| crate::lab::bounds::reference(&self.reference, MAX_DURATION_S))
             .map_err(|(f, r)| AssignmentError::new(format!("reference.{f}"), r))?;
         let peak = self.reference.peak(self.duration_s);
         if peak >= self.supervisor.soft_limit_m {
@@ -462,6 +456,8 @@ impl Assignment {
 
 fn validate_disturbance(d: &Disturbance, duration_s: f64) -> Result<(), AssignmentError> {
     d.check(duration_s)
+        .map_err(|(f, r)| (f.to_string(), r.to_string()))
+        .and_then(|()| crate::lab::bounds::disturbance(d, duration_s))
         .map_err(|(f, r)| AssignmentError::new(format!("disturbance.{f}"), r))
 }
 

@@ -1,5 +1,6 @@
-//! Who may see a job: its owner, an instructor of a course the owner is in, an
-//! admin. Everyone else gets 404, as if the job did not exist.
+//! Who may see a job: its owner, an instructor within the courses they teach
+//! (`courses::instructor_sees_job`), an admin. Everyone else gets 404, as if the
+//! job did not exist.
 
 use super::store::{self, JobRow};
 use crate::lab::accounts::CurrentUser;
@@ -7,7 +8,7 @@ use crate::lab::error::{ApiError, ApiResult};
 use sqlx::SqlitePool;
 
 pub async fn can_see(db: &SqlitePool, user: &CurrentUser, job: &JobRow) -> ApiResult<bool> {
-    crate::lab::courses::may_see_work_of(db, user, job.owner_id).await
+    crate::lab::courses::may_see_job(db, user, job.id, job.owner_id).await
 }
 
 /// The job, if `user` may see it; 404 otherwise.

@@ -165,7 +165,8 @@ pub enum Visible {
     All,
     /// One user's own jobs (a student).
     Own(i64),
-    /// An instructor's own and those of the students of the courses they teach.
+    /// An instructor's own, and their students' within the courses they teach
+    /// (`courses::instructor_sees_job`).
     Teaching(i64),
 }
 
@@ -197,15 +198,16 @@ pub async fn list(
 /// stopping after `limit` rows) for the rest.
 pub fn list_sql(visible: Visible, by_status: bool) -> String {
     let who = match visible {
-        Visible::All => "",
-        Visible::Own(_) => " AND j.owner_id = ?2",
+        Visible::All => String::new(),
+        Visible::Own(_) => " AND j.owner_id = ?2".into(),
         // `+` keeps the planner off the owner index here: merging every visible
         // owner's jobs and sorting them costs O(visible jobs) a page, where walking
-        // the primary key down from the cursor stops after `limit` visible rows.
-        Visible::Teaching(_) => {
-            " AND (+j.owner_id = ?2 OR +j.owner_id IN (SELECT m.user_id FROM courses c
-               JOIN course_members m ON m.course_id = c.id WHERE c.instructor_id = ?2))"
-        }
+        // the primary key down from the cursor stops after `limit` visible rows
+        // (each checked through the attempts' and members' indexes).
+        Visible::Teaching(_) => format!(
+            " AND (+j.owner_id = ?2 OR {})",
+            crate::lab::courses::instructor_sees_job("?2")
+        ),
     };
     let status = if by_status { " AND j.status = ?3" } else { "" };
     format!("{SELECT} WHERE j.id < ?1{who}{status} ORDER BY j.id DESC LIMIT ?4")
@@ -257,6 +259,16 @@ impl Outcome<'_> {
 /// Record the end of a running (or queued, for a cancel) job and its recording, in
 /// one transaction. False if the job had already ended.
 pub async fn finish(pool: &SqlitePool, id: i64, out: Outcome<'_>) -> ApiResult<bool> {
+    // No NaN or infinity is stored: such a run failed, and its recording is dropped.
+    let mut out = out;
+    if let Some(t) = out.recording.and_then(crate::lab::bounds::first_non_finite) {
+        out.status = JobStatus::Failed;
+        out.error = Some(format!(
+            "the run's state left the finite numbers at t = {t:.4} s; its recording is not kept"
+        ));
+        out.recording = None;
+        out.metrics = None;
+    }
     // Writing the CSV and encoding it take tens of milliseconds a minute of run:
     // on the blocking pool, not on the threads that answer requests.
     let blob = match out.recording {

@@ -1,6 +1,7 @@
 //! A job submission (`POST /api/jobs`): its shape, and every validation rule, each
 //! failure naming the field and the reason (docs/api.md, "POST /api/jobs").
 
+use crate::lab::bounds;
 use crate::lab::error::{ApiError, ApiResult};
 use rt_loop::reference::Reference;
 use rt_loop::sim::Disturbance;
@@ -117,12 +118,8 @@ pub fn parse(body: &[u8], rigs: &[String]) -> ApiResult<Submission> {
     let duration_s = field("duration_s")?
         .as_f64()
         .ok_or_else(|| ApiError::validation("duration_s", "must be a number"))?;
-    if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= MAX_DURATION_S) {
-        return Err(ApiError::validation(
-            "duration_s",
-            format!("must be in (0, {MAX_DURATION_S}] s"),
-        ));
-    }
+    bounds::run_duration(duration_s, MAX_DURATION_S)
+        .map_err(|(f, r)| ApiError::validation(f, r))?;
     let reference = parse_reference(field("reference")?)?;
     let disturbances = match obj.get("disturbances") {
         None | Some(Value::Null) => Vec::new(),
@@ -169,6 +166,8 @@ pub fn parse_disturbances(
                 )
             })?;
             d.check(duration_s)
+                .map_err(|(f, r)| (f.to_string(), r.to_string()))
+                .and_then(|()| bounds::disturbance(&d, duration_s))
                 .map_err(|(f, r)| ApiError::validation(format!("disturbances[{i}].{f}"), r))?;
             Ok(d)
         })
@@ -209,6 +208,8 @@ fn parse_controller(v: &Value, configuration: Configuration) -> ApiResult<Contro
                     format!("must hold 5 gains [k1, k2, k3, k4, ki], not {}", k.len()),
                 ));
             }
+            bounds::gains(&k)
+                .map_err(|(f, r)| ApiError::validation(format!("controller.gains{f}"), r))?;
             if configuration == Configuration::CartOnly && (k[2] != 0.0 || k[3] != 0.0) {
                 return Err(ApiError::validation(
                     "controller.gains",
@@ -417,6 +418,7 @@ fn parse_reference(v: &Value) -> ApiResult<Reference> {
     let r: Reference = serde_json::from_value(v.clone())
         .map_err(|e| ApiError::validation("reference", e.to_string()))?;
     r.validate()
+        .and_then(|()| bounds::reference(&r, MAX_DURATION_S))
         .map_err(|(f, why)| ApiError::validation(format!("reference.{f}"), why))?;
     match &r {
         Reference::Step { amplitude, .. }
