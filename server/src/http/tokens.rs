@@ -23,7 +23,7 @@ pub struct TokenRequest {
 }
 
 /// `POST /api/tokens`
-#[utoipa::path(post, path = "/api/tokens", request_body = TokenRequest,
+#[utoipa::path(post, path = "/api/tokens", operation_id = "create_token", request_body = TokenRequest,
     responses((status = 201, description = "the token (shown once), its id and expiry"), (status = 422)))]
 pub async fn create(
     State(st): State<AppState>,
@@ -76,7 +76,7 @@ pub async fn create(
 }
 
 /// `GET /api/tokens`: the caller's live tokens (never their secrets).
-#[utoipa::path(get, path = "/api/tokens", responses((status = 200, body = [TokenInfo])))]
+#[utoipa::path(get, path = "/api/tokens", operation_id = "list_tokens", responses((status = 200, body = [TokenInfo])))]
 pub async fn list(
     State(st): State<AppState>,
     user: CurrentUser,
@@ -85,7 +85,7 @@ pub async fn list(
 }
 
 /// `DELETE /api/tokens/{id}`: the owner, or an admin for anyone's.
-#[utoipa::path(delete, path = "/api/tokens/{id}", responses((status = 204), (status = 404)))]
+#[utoipa::path(delete, path = "/api/tokens/{id}", operation_id = "revoke_token", responses((status = 204), (status = 404)))]
 pub async fn revoke(
     State(st): State<AppState>,
     user: CurrentUser,

@@ -493,10 +493,10 @@ export interface paths {
             cookie?: never;
         };
         /** `GET /api/tokens`: the caller's live tokens (never their secrets). */
-        get: operations["tokens_list"];
+        get: operations["list_tokens"];
         put?: never;
         /** `POST /api/tokens` */
-        post: operations["tokens_create"];
+        post: operations["create_token"];
         delete?: never;
         options?: never;
         head?: never;
@@ -514,7 +514,7 @@ export interface paths {
         put?: never;
         post?: never;
         /** `DELETE /api/tokens/{id}`: the owner, or an admin for anyone's. */
-        delete: operations["revoke"];
+        delete: operations["revoke_token"];
         options?: never;
         head?: never;
         patch?: never;
@@ -1776,7 +1776,7 @@ export interface operations {
             };
         };
     };
-    tokens_list: {
+    list_tokens: {
         parameters: {
             query?: never;
             header?: never;
@@ -1795,7 +1795,7 @@ export interface operations {
             };
         };
     };
-    tokens_create: {
+    create_token: {
         parameters: {
             query?: never;
             header?: never;
@@ -1823,7 +1823,7 @@ export interface operations {
             };
         };
     };
-    revoke: {
+    revoke_token: {
         parameters: {
             query?: never;
             header?: never;
