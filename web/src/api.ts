@@ -25,6 +25,8 @@ export class ApiError extends Error {
     message: string,
     /** The server's error body; absent when the answer was not one (no connection, a proxy's page). */
     public body?: ErrorBody,
+    /** `Retry-After` (s) of a 503 or 429: when the server asks to be tried again. */
+    public retryAfterS?: number,
   ) {
     super(message);
   }
@@ -87,9 +89,34 @@ export async function api<T = unknown>(method: string, path: string, body?: unkn
   const parsed = parseBody(await res.text());
   if (!res.ok) {
     const { message, body: err } = errorMessage(res.status, parsed);
-    throw new ApiError(res.status, message, err);
+    const retry = Number(res.headers.get("Retry-After"));
+    throw new ApiError(res.status, message, err, Number.isFinite(retry) && retry > 0 ? retry : undefined);
   }
   return parsed as T;
+}
+
+/**
+ * Call again while the server answers 503 with `Retry-After` (it is busy, e.g. with
+ * a class's password checks), waiting that long times a random 1-2 (so that the
+ * retries do not arrive together), at most `tries` times in all; `waiting` hears
+ * each wait (s). Any other failure is thrown at once.
+ */
+export async function retryWhenBusy<T>(
+  call: () => Promise<T>,
+  waiting: (seconds: number) => void = () => {},
+  tries = 8,
+  sleep: (ms: number) => Promise<void> = (ms) => new Promise((r) => setTimeout(r, ms)),
+): Promise<T> {
+  for (let attempt = 1; ; attempt++) {
+    try {
+      return await call();
+    } catch (err) {
+      if (!(err instanceof ApiError) || err.status !== 503 || err.retryAfterS === undefined || attempt >= tries) throw err;
+      const s = err.retryAfterS * (1 + Math.random());
+      waiting(Math.ceil(s));
+      await sleep(s * 1000);
+    }
+  }
 }
 
 /** One page of a list (docs/api.md, "Pages"): its rows and the next page's cursor. */

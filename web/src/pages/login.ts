@@ -1,4 +1,4 @@
-import { api, type User } from "../api";
+import { api, retryWhenBusy, type User } from "../api";
 import { field, h, showError, statusBox, handler } from "../ui";
 
 export function loginPage(root: HTMLElement, query: URLSearchParams, onLogin: (m: User) => void): void {
@@ -20,10 +20,15 @@ export function loginPage(root: HTMLElement, query: URLSearchParams, onLogin: (m
     status.textContent = "Logging in…";
     status.className = "status";
     try {
-      const { user } = await api<{ user: User }>("POST", "/api/login", {
-        name: name.value.trim(),
-        password: password.value,
-      });
+      // Password checks run a few at a time: when a whole class logs in at once
+      // the server asks some to come back (503, Retry-After), and the page does.
+      const creds = { name: name.value.trim(), password: password.value };
+      const { user } = await retryWhenBusy(
+        () => api<{ user: User }>("POST", "/api/login", creds),
+        (s) => {
+          status.textContent = `The lab is busy with other logins; trying again in ${s} s…`;
+        },
+      );
       onLogin(user);
       location.hash = `#${query.get("next") || "/"}`;
     } catch (err) {
@@ -34,3 +39,4 @@ export function loginPage(root: HTMLElement, query: URLSearchParams, onLogin: (m
   root.append(form);
   name.focus();
 }
+
