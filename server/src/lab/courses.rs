@@ -291,8 +291,9 @@ pub struct RosterResult {
 }
 
 /// Most students one roster import holds. Each new student's password is hashed
-/// (argon2id, tens of ms of one core each, on every core in parallel), so that
-/// 1000 rows take about 20 s on two cores; a bigger class is imported in parts.
+/// (argon2id, tens of ms of one core each, on every core in parallel): 1000 rows
+/// took 104 s on two cores shared with three builds (README, "A semester's data"),
+/// under 40 s on two free ones; a bigger class is imported in parts.
 pub const MAX_ROSTER_ROWS: usize = 1000;
 
 /// Parse and check a `name,password` roster; the error names the line.

@@ -5,8 +5,10 @@
 //! number of blocking threads (hundreds), and glibc keeps the freed blocks in its
 //! per-thread arenas. So:
 //! - at most one check per core runs at a time ([`PasswordPool::workers`]);
-//! - a short queue waits behind them (`QUEUE_PER_WORKER` per worker); past it the
-//!   caller gets [`Busy`] with a `Retry-After` estimate (the API answers 503);
+//! - a short queue waits behind them: as many as wait at most [`MAX_WAIT`] by the
+//!   moving mean of a check (so fewer on a loaded machine), and never more than
+//!   [`QUEUE_PER_WORKER`] per worker; past it the caller gets [`Busy`] at once with
+//!   a `Retry-After` estimate (the API answers 503) rather than a login that hangs;
 //! - each check's memory goes back to the system when it ends: allocations of at
 //!   least [`MMAP_THRESHOLD_BYTES`] are served by `mmap` and unmapped on free
 //!   (glibc's `M_MMAP_THRESHOLD`; setting it also stops glibc from raising the
@@ -24,7 +26,7 @@ use argon2::password_hash::{
     rand_core::OsRng, PasswordHash, PasswordHasher, PasswordVerifier, SaltString,
 };
 use argon2::{Algorithm, Argon2, Params, Version};
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, OnceLock};
 use std::time::Instant;
 use tokio::sync::{OnceCell, Semaphore};
@@ -35,8 +37,12 @@ pub const M_COST_KIB: u32 = 19 * 1024;
 pub const T_COST: u32 = 2;
 /// argon2 lanes.
 pub const P_COST: u32 = 1;
-/// Callers that may wait per worker before the pool answers [`Busy`].
-pub const QUEUE_PER_WORKER: usize = 16;
+/// Callers that may wait per worker before the pool answers [`Busy`] (a waiting
+/// caller holds a request, not argon2's memory).
+pub const QUEUE_PER_WORKER: usize = 128;
+/// Longest expected wait in the queue (at the moving mean of a check) before the
+/// pool answers [`Busy`]: 5 s, about 250 logins on two idle cores.
+pub const MAX_WAIT: std::time::Duration = std::time::Duration::from_secs(5);
 /// Allocations this large or larger are mapped and unmapped by the kernel (1 MiB:
 /// far below an argon2 block array, far above the server's ordinary allocations).
 pub const MMAP_THRESHOLD_BYTES: usize = 1 << 20;
@@ -63,8 +69,10 @@ pub struct PasswordPool {
     queue: usize,
     /// Interactive callers holding or waiting for a permit.
     in_line: AtomicUsize,
-    /// Moving mean of one check's duration (us), for `Retry-After`.
+    /// Moving mean of one check's duration (us), for the queue's bound and
+    /// `Retry-After`; the first check (the dummy hash, at start-up) sets it.
     mean_us: AtomicU64,
+    calibrated: AtomicBool,
     dummy: OnceCell<String>,
 }
 
@@ -113,6 +121,7 @@ impl PasswordPool {
             queue,
             in_line: AtomicUsize::new(0),
             mean_us: AtomicU64::new(40_000),
+            calibrated: AtomicBool::new(false),
             dummy: OnceCell::new(),
         }
     }
@@ -130,6 +139,13 @@ impl PasswordPool {
 
     pub fn workers(&self) -> usize {
         self.workers
+    }
+
+    /// How long (us) a caller with `ahead` callers in line before it waits for a
+    /// worker, at the moving mean of a check.
+    fn expected_wait_us(&self, ahead: usize) -> u64 {
+        let queued = (ahead + 1).saturating_sub(self.workers) as u64;
+        queued * self.mean_us.load(Ordering::Relaxed) / self.workers as u64
     }
 
     /// How long a newcomer would wait, rounded up to whole seconds (at least 1).
@@ -161,7 +177,8 @@ impl PasswordPool {
         let _in_line = if interactive {
             let n = self.in_line.fetch_add(1, Ordering::Relaxed);
             let guard = InLine(&self.in_line, true);
-            if n >= self.workers + self.queue {
+            let too_long = self.expected_wait_us(n) > MAX_WAIT.as_micros() as u64;
+            if n >= self.workers + self.queue || too_long {
                 let busy = self.retry_after();
                 drop(guard);
                 return Err(PasswordError::Busy(busy));
@@ -186,7 +203,12 @@ impl PasswordPool {
         .map_err(|e| PasswordError::Internal(e.to_string()))?;
         let us = t0.elapsed().as_micros().min(u64::MAX as u128) as u64;
         let old = self.mean_us.load(Ordering::Relaxed);
-        self.mean_us.store((old * 7 + us) / 8, Ordering::Relaxed);
+        let mean = if self.calibrated.swap(true, Ordering::Relaxed) {
+            (old * 7 + us) / 8
+        } else {
+            us
+        };
+        self.mean_us.store(mean, Ordering::Relaxed);
         Ok(out)
     }
 
