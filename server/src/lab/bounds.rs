@@ -32,6 +32,15 @@ pub const MAX_PERIOD_S: f64 = 3600.0;
 /// error, and keeps `K x` finite for every state the supervisor allows.
 pub const MAX_GAIN: f64 = 1e5;
 
+/// Largest angle band or limit (rad): half a turn, beyond which an angle from
+/// upright or from rest means nothing more.
+pub const MAX_ANGLE_RAD: f64 = std::f64::consts::PI;
+/// Largest force tolerance (N): the actuator saturates at 15 N (eq. 18-20).
+pub const MAX_FORCE_N: f64 = 15.0;
+/// Largest weight of one grading criterion: weights are relative, and 1000 to 1
+/// covers any rubric while a sum of them stays far from overflowing.
+pub const MAX_WEIGHT: f64 = 1000.0;
+
 /// A bound broken: (field below the input's root, reason).
 pub type Broken = (String, String);
 
@@ -42,6 +51,18 @@ fn within(field: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<(), Broke
         Err((
             field.to_string(),
             format!("must be within [{lo}, {hi}] {unit}"),
+        ))
+    }
+}
+
+/// A positive number at most `hi` (a band, a limit, a tolerance).
+pub fn positive_at_most(field: &str, v: f64, hi: f64, unit: &str) -> Result<(), Broken> {
+    if v.is_finite() && v > 0.0 && v <= hi {
+        Ok(())
+    } else {
+        Err((
+            field.to_string(),
+            format!("must be within (0, {hi}] {unit}"),
         ))
     }
 }

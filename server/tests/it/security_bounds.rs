@@ -10,7 +10,7 @@ use std::time::Duration;
 async fn nonsense_numbers_are_refused_and_bad_recordings_not_diagnosed() {
     let dir = tempfile::tempdir().unwrap();
     let s = Server::start(dir.path(), &[]);
-    class(&s, &["alice"]).await;
+    let (carol, course) = class(&s, &["alice"]).await;
     let alice = Api::login(&s, "alice", "alice-password").await;
     let base = job("virtual", "gantry", K_GANTRY, json!({"kind": "zero"}), 2.0);
     let with = |k: &str, v: Value| {
@@ -44,6 +44,41 @@ async fn nonsense_numbers_are_refused_and_bad_recordings_not_diagnosed() {
     ] {
         let (st, e) = alice.post("/api/jobs", body).await;
         assert_eq!(st, StatusCode::UNPROCESSABLE_ENTITY, "{field}: {e}");
+        assert_eq!(e["field"], field, "{e}");
+    }
+    // An assignment's numbers too: it may tighten the rig's limits, not widen them,
+    // and a criterion's weight is bounded (two of 1e308 summed to infinity).
+    const GANTRY: &str = include_str!("../../../docs/assignments/gantry_square.toml");
+    for (from, to, field) in [
+        (
+            "[metrics]",
+            "[supervisor]\nsoft_limit_m = 1e300\n[metrics]",
+            "supervisor.soft_limit_m",
+        ),
+        (
+            "[metrics]",
+            "[supervisor]\nfall_limit_rad = 100.0\n[metrics]",
+            "supervisor.fall_limit_rad",
+        ),
+        ("weight = 3", "weight = 1e308", "criteria[0].weight"),
+        (
+            "settling_band = 0.05",
+            "settling_band = 0.05\nrecovery_band_rad = 1e300",
+            "metrics.recovery_band_rad",
+        ),
+    ] {
+        assert!(GANTRY.contains(from), "{from}");
+        let r = carol
+            .http
+            .post(format!("{}/api/courses/{course}/assignments", s.base))
+            .bearer_auth(carol.token.as_deref().unwrap())
+            .header("content-type", "application/toml")
+            .body(GANTRY.replacen(from, to, 1))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), StatusCode::UNPROCESSABLE_ENTITY, "{to}");
+        let e: Value = r.json().await.unwrap();
         assert_eq!(e["field"], field, "{e}");
     }
     // A recording holding NaN rows (as the 1e308 push stored) is answered 422.

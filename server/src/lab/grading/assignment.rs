@@ -4,6 +4,8 @@
 //! validated; every error names the field.
 
 use super::metrics::{MetricName, MetricSettings};
+use crate::lab::bounds;
+use crate::lab::limits::SOFT_LIMIT_M;
 use rt_loop::configuration::Configuration;
 use rt_loop::recording::ControllerSpec;
 use rt_loop::reference::Reference;
@@ -284,26 +286,32 @@ impl Assignment {
                 "must be a fraction in (0, 1), e.g. 0.02 for 2 %",
             ));
         }
-        if !(m.min_step_window_s.is_finite() && m.min_step_window_s >= 0.0) {
+        if !(m.min_step_window_s.is_finite()
+            && (0.0..=MAX_DURATION_S).contains(&m.min_step_window_s))
+        {
             return Err(e(
                 "metrics.min_step_window_s",
-                "must be a non-negative number",
+                &format!("must be within [0, {MAX_DURATION_S}] s"),
             ));
         }
+        let broken = |(f, r): bounds::Broken| AssignmentError::new(f, r);
         for (name, v) in [
             ("metrics.recovery_band_rad", m.recovery_band_rad),
             ("metrics.upright_band_rad", m.upright_band_rad),
             ("metrics.balance_band_rad", m.balance_band_rad),
-            ("metrics.saturation_tolerance_n", m.saturation_tolerance_n),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(e(name, "must be a positive number"));
-            }
+            bounds::positive_at_most(name, v, bounds::MAX_ANGLE_RAD, "rad").map_err(broken)?;
         }
+        bounds::positive_at_most(
+            "metrics.saturation_tolerance_n",
+            m.saturation_tolerance_n,
+            bounds::MAX_FORCE_N,
+            "N",
+        )
+        .map_err(broken)?;
         if let Some(b) = m.recovery_band_m {
-            if !(b.is_finite() && b > 0.0) {
-                return Err(e("metrics.recovery_band_m", "must be a positive number"));
-            }
+            bounds::positive_at_most("metrics.recovery_band_m", b, SOFT_LIMIT_M, "m")
+                .map_err(broken)?;
         }
         let w = m.lqr().map_err(|r| e("metrics.lqr_q", &r))?;
         if let Some(w) = w {
@@ -328,20 +336,18 @@ impl Assignment {
     }
 
     fn validate_supervisor(&self) -> Result<(), AssignmentError> {
+        // An assignment may tighten the rig's limits, not widen them.
         let s = &self.supervisor;
-        if !(s.soft_limit_m.is_finite() && s.soft_limit_m > 0.0) {
-            return Err(AssignmentError::new(
-                "supervisor.soft_limit_m",
-                "must be positive",
-            ));
-        }
-        if !(s.fall_limit_rad.is_finite() && s.fall_limit_rad > 0.0) {
-            return Err(AssignmentError::new(
-                "supervisor.fall_limit_rad",
-                "must be positive",
-            ));
-        }
-        Ok(())
+        bounds::positive_at_most("supervisor.soft_limit_m", s.soft_limit_m, SOFT_LIMIT_M, "m")
+            .and_then(|()| {
+                bounds::positive_at_most(
+                    "supervisor.fall_limit_rad",
+                    s.fall_limit_rad,
+                    bounds::MAX_ANGLE_RAD,
+                    "rad",
+                )
+            })
+            .map_err(|(f, r)| AssignmentError::new(f, r))
     }
 
     fn validate_criteria(&self) -> Result<(), AssignmentError> {
@@ -354,10 +360,10 @@ impl Assignment {
         let mut total = 0.0;
         for (i, c) in self.criteria.iter().enumerate() {
             let f = |name: &str| format!("criteria[{i}].{name}");
-            if !(c.weight.is_finite() && c.weight >= 0.0) {
+            if !(c.weight.is_finite() && (0.0..=bounds::MAX_WEIGHT).contains(&c.weight)) {
                 return Err(AssignmentError::new(
                     f("weight"),
-                    "must be a non-negative number",
+                    format!("must be within [0, {}]", bounds::MAX_WEIGHT),
                 ));
             }
             total += c.weight;
