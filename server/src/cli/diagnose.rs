@@ -47,6 +47,12 @@ pub struct Args {
     /// velocity estimate), without it (the replay model itself), or both.
     #[arg(long, value_enum, default_value_t = NuisanceMode::Both)]
     pub nuisance: NuisanceMode,
+    /// With multiple shooting, fit and compare on the ladder's refined horizons
+    /// (start states and declared parameters fitted as nuisance) instead of the
+    /// raw 0.25 s shooting (experimental: more effects named near the detection
+    /// limit, and false mismatches on some clean inverted runs).
+    #[arg(long)]
+    pub refined_horizons: bool,
 }
 
 /// Which generated truths the benchmark scores.
@@ -71,6 +77,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let opts = Options {
         train_fraction: args.train_fraction,
         max_effects: args.max_effects.max(1),
+        refined_horizons: args.refined_horizons,
         ..Options::default()
     };
     if let Some(n) = args.generated {

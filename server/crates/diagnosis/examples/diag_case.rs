@@ -90,7 +90,10 @@ fn batch(n: u64) {
 }
 
 fn opts() -> Options {
-    let mut o = Options::default();
+    let mut o = Options {
+        refined_horizons: std::env::var("DIAG_REFINED").is_ok_and(|v| v == "1"),
+        ..Options::default()
+    };
     if let Some(h) = std::env::var("DIAG_HORIZON")
         .ok()
         .and_then(|v| v.parse().ok())
@@ -114,7 +117,7 @@ fn truth_score(case: &diagnosis::generator::Case) {
         params: data.params.clone(),
         effects: rt_loop::effects::Effects::from_named(&case.effects).unwrap_or_default(),
     };
-    let (_, held) = prob.held_out(&model);
+    let (_, held, _) = prob.held_out(&model);
     let cost: f64 = prob.residuals(&model).iter().map(|v| v * v).sum();
     let ncost: f64 = prob.residuals(&prob.nominal).iter().map(|v| v * v).sum();
     println!("truth: held-out {held:.3}, train cost {cost:.1} (nominal {ncost:.1})");
@@ -134,12 +137,14 @@ fn file(path: &str) {
     let Ok(data) = Data::new(&rec, &RigParams::default()) else {
         return;
     };
-    let truth: Vec<rt_loop::effects::NamedEffect> =
-        std::fs::read_to_string(path.replace(".csv", ".answer.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .and_then(|v| serde_json::from_value(v["effects"].clone()).ok())
-            .unwrap_or_default();
+    let truth: Vec<rt_loop::effects::NamedEffect> = std::fs::read_to_string(
+        path.replace(".csv.gz", ".csv")
+            .replace(".csv", ".answer.json"),
+    )
+    .ok()
+    .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+    .and_then(|v| serde_json::from_value(v["effects"].clone()).ok())
+    .unwrap_or_default();
     let setup = Setup::new(&data, &opts());
     let nominal = diagnosis::nominal_model(&data);
     let true_model = Model {
@@ -147,6 +152,37 @@ fn file(path: &str) {
         effects: rt_loop::effects::Effects::from_named(&truth).unwrap_or_default(),
     };
     println!("truth {truth:?}");
+    {
+        let prob = setup.problem(&data);
+        let show = |name: &str, m: &Model| {
+            let (held, score, per) = prob.held_out(m);
+            let cost: f64 = prob.residuals(m).iter().map(|v| v * v).sum();
+            println!("  {name:<22} held {score:7.3} train {cost:10.1} {held:?} per {per:?}");
+        };
+        println!(
+            "problem horizons {:?}",
+            prob.horizons.iter().map(|h| h.samples).collect::<Vec<_>>()
+        );
+        show("nominal", &nominal);
+        show("truth", &true_model);
+        if let Ok(sweep) = std::env::var("SWEEP") {
+            // SWEEP=effect:param:v1,v2,...
+            let parts: Vec<&str> = sweep.split(':').collect();
+            if parts.len() == 3 {
+                for v in parts[2].split(',').filter_map(|v| v.parse::<f64>().ok()) {
+                    let e = rt_loop::effects::NamedEffect {
+                        effect: parts[0].to_string(),
+                        parameters: [(parts[1].to_string(), v)].into_iter().collect(),
+                    };
+                    let m = Model {
+                        params: data.params.clone(),
+                        effects: rt_loop::effects::Effects::from_named(&[e]).unwrap_or_default(),
+                    };
+                    show(&format!("{}={v}", parts[1]), &m);
+                }
+            }
+        }
+    }
     let (hs, split) = diagnosis::horizons::ladder(&data, opts().train_fraction);
     let stride = (split / opts().points_per_signal.max(1)).max(1);
     let held = split..data.len();

@@ -397,7 +397,10 @@ pub fn vocabulary(data: &Data) -> Vec<Candidate> {
 pub fn structural_look_alike(a: &str, b: &str, data: &Data) -> bool {
     let pair = |x: &str, y: &str| (a == x && b == y) || (a == y && b == x);
     let unforced = !data.u.iter().any(|u| u.abs() > 1e-9);
-    (unforced && data.has_angle && pair("angle_sensor_offset", "track_tilt"))
+    // A delay and a first-order lag of the same time act alike within a closed
+    // loop's bandwidth (exp(-s tau) = 1 / (1 + s tau) to first order in s tau).
+    (data.controller.is_some() && pair("actuator_delay", "actuator_lag"))
+        || (unforced && data.has_angle && pair("angle_sensor_offset", "track_tilt"))
         || (data.configuration == Configuration::CartOnly && pair("force_offset", "track_tilt"))
 }
 

@@ -23,10 +23,11 @@
 //! model misses most, in units of that floor, on the training part: where the
 //! mismatch stands out.
 
-use super::data::{Data, Signal};
+use super::data::{Data, Signal, TOLERANCES};
 use super::noise::white_noise;
 use super::replay::{predict, Method, Model, Opts, Prediction};
 use nalgebra::{DMatrix, DVector};
+use rt_loop::RigParams;
 use std::ops::Range;
 
 /// The ladder of horizons (s).
@@ -35,15 +36,18 @@ pub const LADDER_S: [f64; 6] = [0.125, 0.25, 0.5, 1.0, 2.0, 4.0];
 /// Horizons the fits and comparisons use (the most telling of the ladder).
 pub const USED: usize = 2;
 
+/// What the start-state refinement may leave of a one-standard-error start error
+/// (measurement floors) on a horizon the fits use.
+pub const PREDICTABLE: f64 = 2.0;
+
+/// Shortest horizon the fits use (s): below it an actuator's few milliseconds or a
+/// cable's stretch have not yet moved the cart by an encoder step.
+pub const SHORTEST_USED_S: f64 = 0.25;
+
 /// Width of the start-state prior, in standard errors of the local estimate: the
 /// estimate's standard error assumes white quantisation and a cubic path over its
 /// window, and fast transients bias it beyond that.
 pub const PRIOR_WIDTH: f64 = 2.0;
-
-/// Relative tolerances of the declared parameters the floor allows for: masses
-/// weighed to 1 %, friction identified to 3 % (Table II's fits).
-pub const MASS_TOLERANCE: f64 = 0.01;
-pub const FRICTION_TOLERANCE: f64 = 0.03;
 
 /// Integrator of the floor's reference replay: this many times finer.
 pub const FINER: u32 = 4;
@@ -60,6 +64,12 @@ struct Segment {
     j: DMatrix<f64>,
     /// `(s J'J + I)^-1 s J'`.
     k: DMatrix<f64>,
+    /// Sensitivity of the normalised rows to the declared parameters, one column
+    /// per nuisance parameter in units of its tolerance.
+    g: DMatrix<f64>,
+    /// `M G`, `M = s (I - J K)` the information left in the rows once the start
+    /// state is fitted (the reduced normal matrix of the segment).
+    mg: DMatrix<f64>,
 }
 
 /// One horizon of the ladder.
@@ -76,6 +86,8 @@ pub struct Horizon {
     /// The declared model's training RMS in floor units (signals combined).
     pub nominal_train: f64,
     pub stride: usize,
+    /// Measurement noise per signal (m, rad): the unit of the raw residuals.
+    meas: Vec<f64>,
     segs: Vec<Segment>,
 }
 
@@ -136,6 +148,10 @@ impl Horizon {
                 )
             })
             .collect();
+        let nuis: Vec<Prediction> = nuisance_models(data, nominal)
+            .iter()
+            .map(|m| predict(data, m, method, 0..n, o))
+            .collect();
         let mut segs = Vec::new();
         let mut s = 0;
         while s < n {
@@ -161,12 +177,26 @@ impl Horizon {
                 Some(inv) => inv * j.transpose() * sc,
                 None => DMatrix::zeros(sig.len(), m),
             };
+            let mut g = DMatrix::<f64>::zeros(m, nuis.len());
+            for (c, p) in nuis.iter().enumerate() {
+                for (si, &sg) in signals.iter().enumerate() {
+                    let (a, b) = (base.signal(sg), p.signal(sg));
+                    for (ri, &k) in rows.iter().enumerate() {
+                        let d = (b[k] - a[k]) / meas[si];
+                        g[(si * rows.len() + ri, c)] = if d.is_finite() { d } else { 0.0 };
+                    }
+                }
+            }
+            let pg = &g - &j * (&k * &g);
+            let mg = pg * sc;
             segs.push(Segment {
                 start: s,
                 end,
                 rows,
                 j,
                 k,
+                g,
+                mg,
             });
             s = end;
         }
@@ -177,25 +207,27 @@ impl Horizon {
             parts: Vec::new(),
             nominal_train: 0.0,
             stride,
+            meas,
             segs,
         };
-        h.measure_floors(data, nominal, &base, &meas, o);
+        h.measure_floors(data, nominal, &base, &nuis, o);
         let r = h.residuals(data, &base, 0..split, None);
         h.nominal_train = rms(&r);
         h
     }
 
-    /// The floor: measurement noise, and how far the projected replay of the
+    /// The floor: measurement noise, and how far the refined replay of the
     /// declared model moves with the start states one standard error off (all
     /// components at once, alternating in sign from segment to segment as the
-    /// replay's probe does), with the declared masses and friction at their
-    /// tolerance, and with a finer integrator.
+    /// replay's probe does), with each declared parameter at its tolerance (what the
+    /// nuisance fit leaves of it, in quadrature over the parameters), and with a
+    /// finer integrator.
     fn measure_floors(
         &mut self,
         data: &Data,
         nominal: &Model,
         base: &Prediction,
-        meas: &[f64],
+        nuis: &[Prediction],
         o: Opts,
     ) {
         let n = data.len();
@@ -208,24 +240,6 @@ impl Horizon {
                 ..o
             },
         );
-        let mut mass = nominal.clone();
-        mass.params.m0 *= 1.0 + MASS_TOLERANCE;
-        mass.params.mp *= 1.0 + MASS_TOLERANCE;
-        if let Some(mc) = mass.params.mc.as_mut() {
-            *mc *= 1.0 + MASS_TOLERANCE;
-        }
-        let mut fric = nominal.clone();
-        for f in [
-            &mut fric.params.cart_friction_pos,
-            &mut fric.params.cart_friction_neg,
-        ] {
-            f.coulomb *= 1.0 + FRICTION_TOLERANCE;
-            f.breakaway *= 1.0 + FRICTION_TOLERANCE;
-            f.viscous *= 1.0 + FRICTION_TOLERANCE;
-        }
-        fric.params.b *= 1.0 + FRICTION_TOLERANCE;
-        let mass_p = probe(&mass, o);
-        let fric_p = probe(&fric, o);
         let fine = probe(
             nominal,
             Opts {
@@ -235,25 +249,21 @@ impl Horizon {
         );
         let signals = data.signals();
         let diff = |p: &Prediction| -> Vec<f64> {
-            // The projected difference, per signal, in measurement units.
-            let d = self.projected_difference(data, base, p, meas);
-            signals
-                .iter()
-                .enumerate()
-                .map(|(si, _)| d[si] * meas[si])
-                .collect()
+            let d = self.projected_difference(data, base, p);
+            d.iter().zip(&self.meas).map(|(d, m)| d * m).collect()
         };
         let ds = diff(&start);
-        let dm = diff(&mass_p);
-        let df = diff(&fric_p);
         let di = diff(&fine);
+        let mut par = vec![0.0; signals.len()];
+        for p in nuis {
+            for (acc, d) in par.iter_mut().zip(diff(p)) {
+                *acc += d * d;
+            }
+        }
         self.parts = signals
             .iter()
             .enumerate()
-            .map(|(si, &s)| {
-                let par = (dm[si].powi(2) + df[si].powi(2)).sqrt();
-                (s, [meas[si], ds[si], par, di[si]])
-            })
+            .map(|(si, &s)| (s, [self.meas[si], ds[si], par[si].sqrt(), di[si]]))
             .collect();
         self.floors = self
             .parts
@@ -263,27 +273,32 @@ impl Horizon {
     }
 
     /// RMS per signal (measurement units) of the projected difference of two
-    /// predictions over the whole run.
-    fn projected_difference(
-        &self,
-        data: &Data,
-        a: &Prediction,
-        b: &Prediction,
-        meas: &[f64],
-    ) -> Vec<f64> {
+    /// predictions over the whole run, start states and nuisance fitted to it.
+    fn projected_difference(&self, data: &Data, a: &Prediction, b: &Prediction) -> Vec<f64> {
         let signals = data.signals();
+        let raws: Vec<DVector<f64>> = self
+            .segs
+            .iter()
+            .map(|seg| {
+                let m = seg.rows.len();
+                let mut r = DVector::<f64>::zeros(m * signals.len());
+                for (si, &sg) in signals.iter().enumerate() {
+                    for (ri, &k) in seg.rows.iter().enumerate() {
+                        let d =
+                            (b.signal(sg)[k - b.start] - a.signal(sg)[k - a.start]) / self.meas[si];
+                        r[si * m + ri] = if d.is_finite() { d } else { 1e6 };
+                    }
+                }
+                r
+            })
+            .collect();
+        let all: Vec<usize> = (0..self.segs.len()).collect();
+        let nu = self.nuisance_of(&all, &raws);
         let mut ss = vec![0.0; signals.len()];
         let mut cnt = 0usize;
-        for seg in &self.segs {
+        for (seg, r) in self.segs.iter().zip(raws) {
             let m = seg.rows.len();
-            let mut r = DVector::<f64>::zeros(m * signals.len());
-            for (si, &sg) in signals.iter().enumerate() {
-                for (ri, &k) in seg.rows.iter().enumerate() {
-                    let d = (b.signal(sg)[k - b.start] - a.signal(sg)[k - a.start]) / meas[si];
-                    r[si * m + ri] = if d.is_finite() { d } else { 1e6 };
-                }
-            }
-            let r = project(seg, r);
+            let r = refine(seg, r, &nu);
             for (si, v) in ss.iter_mut().enumerate() {
                 *v += r.rows(si * m, m).norm_squared();
             }
@@ -292,9 +307,46 @@ impl Horizon {
         ss.iter().map(|v| (v / cnt.max(1) as f64).sqrt()).collect()
     }
 
-    /// Normalised projected residuals (floor units) of a prediction on the
-    /// segments inside `range`, signals of a segment one after the other; with
-    /// `robust` the Cauchy loss's square root.
+    /// Indices of the segments inside `range`.
+    fn inside(&self, range: &Range<usize>) -> Vec<usize> {
+        (0..self.segs.len())
+            .filter(|&i| self.segs[i].start >= range.start && self.segs[i].end <= range.end)
+            .collect()
+    }
+
+    /// The nuisance (declared parameters, in tolerance units) that best explains the
+    /// raw residuals `raws` of the segments `idx` once each segment's start state is
+    /// fitted, with a unit Gaussian prior (the tolerance):
+    /// `b = -(sum G'MG + I)^-1 sum (MG)' r`.
+    fn nuisance_of(&self, idx: &[usize], raws: &[DVector<f64>]) -> DVector<f64> {
+        let g = self.segs.first().map_or(0, |s| s.g.ncols());
+        let mut a = DMatrix::<f64>::identity(g, g);
+        let mut v = DVector::<f64>::zeros(g);
+        for (&i, r) in idx.iter().zip(raws) {
+            let seg = &self.segs[i];
+            a += seg.g.transpose() * &seg.mg;
+            v += seg.mg.transpose() * r;
+        }
+        match a.try_inverse() {
+            Some(inv) => -(inv * v),
+            None => DVector::zeros(g),
+        }
+    }
+
+    /// The fitted nuisance (tolerance units) for prediction `p` on the segments
+    /// inside `range`.
+    pub fn nuisance(&self, data: &Data, p: &Prediction, range: Range<usize>) -> DVector<f64> {
+        let idx = self.inside(&range);
+        let raws: Vec<DVector<f64>> = idx
+            .iter()
+            .map(|&i| self.raw(data, p, &self.segs[i]))
+            .collect();
+        self.nuisance_of(&idx, &raws)
+    }
+
+    /// Normalised refined residuals (floor units) of a prediction on the segments
+    /// inside `range`, start states and nuisance fitted to them, signals of a
+    /// segment one after the other; with `robust` the Cauchy loss's square root.
     pub fn residuals(
         &self,
         data: &Data,
@@ -302,13 +354,15 @@ impl Horizon {
         range: Range<usize>,
         robust: Option<f64>,
     ) -> Vec<f64> {
-        let mut out = Vec::new();
-        for seg in self
-            .segs
+        let idx = self.inside(&range);
+        let raws: Vec<DVector<f64>> = idx
             .iter()
-            .filter(|s| s.start >= range.start && s.end <= range.end)
-        {
-            let r = self.segment_residual(data, p, seg);
+            .map(|&i| self.raw(data, p, &self.segs[i]))
+            .collect();
+        let nu = self.nuisance_of(&idx, &raws);
+        let mut out = Vec::new();
+        for (&i, r) in idx.iter().zip(raws) {
+            let r = self.in_floors(&self.segs[i], refine(&self.segs[i], r, &nu));
             for v in r.iter() {
                 let v = match robust {
                     Some(c) => super::select::cauchy(*v, c).sqrt().copysign(*v),
@@ -324,19 +378,30 @@ impl Horizon {
         out
     }
 
-    /// RMS per signal (m, rad) of the projected residual on the segments inside
-    /// `range`.
+    /// RMS per signal (m, rad) of the refined residual on the segments inside
+    /// `range`, the nuisance fitted on the whole of `range`.
     pub fn rms_per_signal(&self, data: &Data, p: &Prediction, range: Range<usize>) -> Vec<f64> {
+        let nu = self.nuisance(data, p, range.clone());
+        self.rms_with(data, p, range, &nu)
+    }
+
+    /// RMS per signal (m, rad) of the refined residual on the segments inside
+    /// `range`, with the nuisance `nu` (fitted elsewhere: on the training part,
+    /// for a held-out score).
+    pub fn rms_with(
+        &self,
+        data: &Data,
+        p: &Prediction,
+        range: Range<usize>,
+        nu: &DVector<f64>,
+    ) -> Vec<f64> {
         let signals = data.signals();
         let mut ss = vec![0.0; signals.len()];
         let mut cnt = 0usize;
-        for seg in self
-            .segs
-            .iter()
-            .filter(|s| s.start >= range.start && s.end <= range.end)
-        {
+        for i in self.inside(&range) {
+            let seg = &self.segs[i];
             let m = seg.rows.len();
-            let r = self.segment_residual(data, p, seg);
+            let r = self.in_floors(seg, refine(seg, self.raw(data, p, seg), nu));
             for (si, s) in ss.iter_mut().enumerate() {
                 *s += r.rows(si * m, m).norm_squared();
             }
@@ -355,37 +420,51 @@ impl Horizon {
             .collect()
     }
 
-    /// The refined residual of one segment, in floor units.
-    fn segment_residual(&self, data: &Data, p: &Prediction, seg: &Segment) -> DVector<f64> {
+    /// A segment's raw residual, prediction minus recording, in measurement units.
+    fn raw(&self, data: &Data, p: &Prediction, seg: &Segment) -> DVector<f64> {
         let signals = data.signals();
         let m = seg.rows.len();
         let mut r = DVector::<f64>::zeros(m * signals.len());
-        // The sensitivity is in measurement units; the residual is projected there
-        // and then expressed in floors.
-        let meas: Vec<f64> = self
-            .parts
-            .iter()
-            .map(|(_, p)| p[0])
-            .chain(std::iter::repeat(1.0))
-            .take(signals.len())
-            .collect();
         for (si, &sg) in signals.iter().enumerate() {
             let rec = data.signal(sg);
             let pred = p.signal(sg);
             for (ri, &k) in seg.rows.iter().enumerate() {
                 let v = match pred.get(k.wrapping_sub(p.start)) {
-                    Some(q) if k >= p.start => (q - rec[k]) / meas[si],
+                    Some(q) if k >= p.start => (q - rec[k]) / self.meas[si],
                     _ => 0.0,
                 };
                 r[si * m + ri] = if v.is_finite() { v } else { 1e6 };
             }
         }
-        let mut r = project(seg, r);
+        r
+    }
+
+    /// A refined residual (measurement units) expressed in floors.
+    fn in_floors(&self, seg: &Segment, mut r: DVector<f64>) -> DVector<f64> {
+        let m = seg.rows.len();
         for (si, (_, f)) in self.floors.iter().enumerate() {
-            let scale = meas[si] / f;
+            let scale = self.meas[si] / f;
             r.rows_mut(si * m, m).scale_mut(scale);
         }
         r
+    }
+
+    /// Whether the refined replay is still linear in its start state on this
+    /// horizon: what the start-state refinement leaves of a one-standard-error start
+    /// error stays within [`PREDICTABLE`] measurement floors (RMS over signals).
+    /// Beyond that the loop amplifies its start error faster than the linearised
+    /// refinement follows (an unstable or friction-chaotic loop over seconds), and
+    /// the horizon's fits are rough, not informative.
+    pub fn predictable(&self) -> bool {
+        let k = self.parts.len().max(1) as f64;
+        let ratio = (self
+            .parts
+            .iter()
+            .map(|(_, p)| (p[1] / p[0].max(1e-12)).powi(2))
+            .sum::<f64>()
+            / k)
+            .sqrt();
+        ratio <= PREDICTABLE
     }
 
     /// Segment starts (samples).
@@ -398,20 +477,13 @@ impl Horizon {
     pub fn refined(&self, data: &Data, p: &Prediction) -> Vec<Vec<f64>> {
         let signals = data.signals();
         let mut out: Vec<Vec<f64>> = signals.iter().map(|s| p.signal(*s).to_vec()).collect();
-        let meas: Vec<f64> = self.parts.iter().map(|(_, p)| p[0]).collect();
+        let meas = self.meas.clone();
+        let nu = self.nuisance(data, p, 0..data.len());
         for seg in &self.segs {
             let m = seg.rows.len();
-            let mut r = DVector::<f64>::zeros(m * signals.len());
-            for (si, &sg) in signals.iter().enumerate() {
-                for (ri, &k) in seg.rows.iter().enumerate() {
-                    if k >= p.start && k - p.start < p.x.len() {
-                        r[si * m + ri] = (p.signal(sg)[k - p.start] - data.signal(sg)[k])
-                            / meas.get(si).copied().unwrap_or(1.0);
-                    }
-                }
-            }
-            let delta = -(&seg.k * r);
-            let corr = &seg.j * delta;
+            let r = self.raw(data, p, seg) + &seg.g * &nu;
+            let delta = -(&seg.k * &r);
+            let corr = &seg.g * &nu + &seg.j * delta;
             // Interpolate the correction between rows.
             for (si, o) in out.iter_mut().enumerate() {
                 for (ri, &k) in seg.rows.iter().enumerate() {
@@ -429,9 +501,48 @@ impl Horizon {
     }
 }
 
-fn project(seg: &Segment, r: DVector<f64>) -> DVector<f64> {
+/// A segment's residual with the nuisance `nu` applied and its start state fitted:
+/// `P (r + G nu)`, `P = I - J K`.
+fn refine(seg: &Segment, r: DVector<f64>, nu: &DVector<f64>) -> DVector<f64> {
+    let r = if nu.is_empty() { r } else { r + &seg.g * nu };
     let delta = -(&seg.k * &r);
     r + &seg.j * delta
+}
+
+/// The declared model with each nuisance parameter moved by its tolerance
+/// ([`TOLERANCES`]), one model per parameter: the cart's effective mass, its
+/// friction (every coefficient, both directions), and with a rod its mass, length,
+/// inertia and pivot friction.
+pub fn nuisance_models(data: &Data, nominal: &Model) -> Vec<Model> {
+    let t = TOLERANCES;
+    let p = &nominal.params;
+    let with = |f: &dyn Fn(&mut RigParams)| {
+        let mut m = nominal.clone();
+        f(&mut m.params);
+        m
+    };
+    let mut out = vec![
+        with(&|q| q.mc = Some(p.mc() * (1.0 + t.mass))),
+        with(&|q| {
+            for fr in [&mut q.cart_friction_pos, &mut q.cart_friction_neg] {
+                fr.coulomb *= 1.0 + t.friction;
+                fr.breakaway *= 1.0 + t.friction;
+                fr.viscous *= 1.0 + t.friction;
+            }
+            q.b *= 1.0 + t.friction;
+        }),
+    ];
+    if data.has_angle {
+        out.push(with(&|q| q.mp *= 1.0 + t.mass));
+        out.push(with(&|q| q.l *= 1.0 + t.length));
+        out.push(with(&|q| q.ip *= 1.0 + t.inertia));
+        out.push(with(&|q| {
+            q.pendulum_friction_params.coulomb *= 1.0 + t.friction;
+            q.pendulum_friction_params.viscous *= 1.0 + t.friction;
+            q.k *= 1.0 + t.friction;
+        }));
+    }
+    out
 }
 
 fn rms(v: &[f64]) -> f64 {
@@ -460,4 +571,20 @@ pub fn ladder(data: &Data, train_fraction: f64) -> (Vec<usize>, usize) {
     let split = split.clamp(hmax.min(n / 2), n.saturating_sub(hmax).max(1));
     let split = (split / hmax).max(1) * hmax;
     (hs, split)
+}
+
+/// The horizons of a ladder the fits and comparisons use: the [`USED`] on which the
+/// declared model misses most on the training part, in units of each horizon's
+/// floor, among those of at least [`SHORTEST_USED_S`].
+pub fn used(ladder: &[Horizon], dt: f64) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..ladder.len())
+        .filter(|&i| ladder[i].samples as f64 * dt >= SHORTEST_USED_S - 1e-9)
+        .collect();
+    if idx.is_empty() {
+        idx = (0..ladder.len()).take(1).collect();
+    }
+    idx.sort_by(|&a, &b| ladder[b].nominal_train.total_cmp(&ladder[a].nominal_train));
+    idx.truncate(USED);
+    idx.sort_unstable();
+    idx
 }

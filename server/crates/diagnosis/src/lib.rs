@@ -39,7 +39,7 @@ use report::{round_sig, Alternative, Finding, Fit, Report, Verdict};
 use rt_loop::effects::Effects;
 use rt_loop::recording::Recording;
 use rt_loop::RigParams;
-use select::{Evaluated, Problem, Selection};
+use select::{Problem, Selection};
 use std::collections::BTreeMap;
 
 /// Knobs of a diagnosis.
@@ -57,6 +57,13 @@ pub struct Options {
     pub shooting_horizon_s: f64,
     /// Held-out nominal error (noise-floor units) above which a mismatch counts.
     pub significance: f64,
+    /// With multiple shooting, fit and compare on the ladder's refined horizons
+    /// (start states and declared parameters fitted as nuisance, `horizons`) rather
+    /// than on the raw 0.25 s shooting. Off by default: on the edge set it names more
+    /// effects (7 of 15 right instead of 5), but on the project's own clean inverted
+    /// runs a 1-2 ms actuator lag then removes a quarter of the nominal error, a
+    /// false mismatch (see the README).
+    pub refined_horizons: bool,
 }
 
 impl Default for Options {
@@ -68,6 +75,7 @@ impl Default for Options {
             points_per_signal: 1500,
             shooting_horizon_s: 0.25,
             significance: SIGNIFICANCE,
+            refined_horizons: false,
         }
     }
 }
@@ -151,8 +159,13 @@ pub fn diagnose(
         .iter()
         .map(|(s, f)| (*s, f.total()))
         .collect();
-    let beyond_noise =
-        select::combined_score(&sel.nominal.held, &verdict_floors) > opts.significance;
+    // On refined horizons the floor already holds the start states' and declared
+    // parameters' uncertainty; a whole-run or raw-shooting replay has its own.
+    let beyond_noise = if prob.horizons.is_empty() {
+        select::combined_score(&sel.nominal.held, &verdict_floors) > opts.significance
+    } else {
+        sel.nominal.score > opts.significance
+    };
     let significant = beyond_noise || explains;
     // Explained only when the corrected model is down near the floor, or leaves no
     // more than a fit's own resolution of the error: a larger remainder is a
@@ -181,10 +194,22 @@ pub fn diagnose(
     };
     let corrected_model = prob.model(&cands, &final_model.terms);
     let corrected_full = predict(&data, &corrected_model, method, 0..n, ropts);
+    let shown = shown_horizon(&prob, &corrected_model);
+    let (before, after) = match shown {
+        Some(h) => (
+            named_errors(&prob.held_on(h, &prob.nominal)),
+            named_errors(&prob.held_on(h, &corrected_model)),
+        ),
+        None => (
+            named_errors(&sel.nominal.held),
+            named_errors(&final_model.held),
+        ),
+    };
     let fit = Fit {
-        before: errors(&sel.nominal),
-        after: errors(&final_model),
+        before,
+        after,
         held_out: true,
+        horizon_s: shown.map(|h| round_sig(h.samples as f64 * data.dt)),
     };
     let remaining = (verdict == Verdict::Unexplained).then(|| report::Remaining {
         floors: round_sig(final_model.score),
@@ -235,6 +260,11 @@ pub struct Setup {
     pub split: usize,
     pub opts: Opts,
     pub stride: usize,
+    /// With multiple shooting: the ladder of horizons, start states and declared
+    /// parameters refined on each (empty for a whole-run replay).
+    pub ladder: Vec<Horizon>,
+    /// The ladder's horizons the fits and comparisons use (indices).
+    pub used: Vec<usize>,
 }
 
 impl Setup {
@@ -250,16 +280,30 @@ impl Setup {
             Method::Shooting { horizon, .. } => horizon,
             _ => 1,
         };
-        let split =
-            (((opts.train_fraction.clamp(0.2, 0.9) * n as f64) as usize) / horizon) * horizon;
+        let fraction = opts.train_fraction.clamp(0.2, 0.9);
+        let split = (((fraction * n as f64) as usize) / horizon) * horizon;
         let split = split.clamp(horizon.min(n / 2), n - 1);
-        Self {
+        let mut setup = Self {
             method,
             floors,
             split,
             opts: ropts,
             stride: (split / opts.points_per_signal.max(1)).max(1),
+            ladder: Vec::new(),
+            used: Vec::new(),
+        };
+        if opts.refined_horizons && matches!(method, Method::Shooting { .. }) {
+            let (hs, split) = horizons::ladder(data, fraction);
+            let stride = (split / opts.points_per_signal.max(1)).max(1);
+            setup.ladder = hs
+                .par_iter()
+                .map(|&h| Horizon::new(data, &nominal, h, split, stride, ropts))
+                .collect();
+            setup.used = horizons::used(&setup.ladder, data.dt);
+            setup.split = split;
+            setup.stride = stride;
         }
+        setup
     }
 
     /// The fitting problem on `data`.
@@ -274,6 +318,7 @@ impl Setup {
             opts: self.opts,
             stride: self.stride,
             robust: matches!(self.method, Method::Shooting { .. }).then_some(ROBUST_SCALE),
+            horizons: self.used.iter().map(|&i| self.ladder[i].clone()).collect(),
         }
     }
 }
@@ -313,11 +358,25 @@ fn choose_method(
     (method, noise::floors(data, nominal, method, ropts))
 }
 
-fn errors(e: &Evaluated) -> BTreeMap<String, f64> {
-    e.held
-        .iter()
+fn named_errors(held: &[(Signal, f64)]) -> BTreeMap<String, f64> {
+    held.iter()
         .map(|(s, v)| (s.name().to_string(), round_sig(*v)))
         .collect()
+}
+
+/// The horizon the report's errors are shown on: of the horizons the fits compared,
+/// the one on which the corrected model lowers the training error most (where the
+/// effect stands out), chosen on the training part so that the held-out figures
+/// stay honest.
+fn shown_horizon<'a>(prob: &'a Problem, model: &Model) -> Option<&'a Horizon> {
+    let cost = |h: &Horizon, m: &Model| -> f64 {
+        prob.horizon_residuals(h, m).iter().map(|v| v * v).sum()
+    };
+    prob.horizons
+        .par_iter()
+        .map(|h| (h, cost(h, model) / cost(h, &prob.nominal).max(1e-12)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(h, _)| h)
 }
 
 fn named(c: &Candidate, v: &[f64]) -> BTreeMap<String, f64> {
@@ -342,6 +401,13 @@ fn findings(
         let Some(term) = step.model.terms.last() else {
             continue;
         };
+        // The values of the final joint fit: a later effect refitted with this one
+        // corrects what this one absorbed of it when fitted alone.
+        let term = sel
+            .steps
+            .last()
+            .and_then(|s| s.model.terms.iter().find(|t| t.candidate == term.candidate))
+            .unwrap_or(term);
         let c = &cands[term.candidate];
         let improvement = (1.0 - step.model.score / step.score_before.max(1e-12)).clamp(0.0, 1.0);
         let before = if i == 0 {
@@ -480,13 +546,21 @@ fn horizon_ladder(
     let (hs, split) = horizons::ladder(data, opts.train_fraction.clamp(0.2, 0.9));
     let stride = (split / opts.points_per_signal.max(1)).max(1);
     let n = data.len();
-    hs.par_iter()
-        .map(|&h| {
-            let hz = Horizon::new(data, nominal, h, split, stride, setup.opts);
-            let p = predict(data, nominal, hz.method, split..n, setup.opts);
-            let e = hz.rms_per_signal(data, &p, split..n);
+    let built: Vec<Horizon> = if setup.ladder.is_empty() {
+        hs.par_iter()
+            .map(|&h| Horizon::new(data, nominal, h, split, stride, setup.opts))
+            .collect()
+    } else {
+        setup.ladder.clone()
+    };
+    built
+        .par_iter()
+        .map(|hz| {
+            let p = predict(data, nominal, hz.method, 0..n, setup.opts);
+            let nu = hz.nuisance(data, &p, 0..split);
+            let e = hz.rms_with(data, &p, split..n, &nu);
             report::HorizonFloor {
-                horizon_s: round_sig(h as f64 * data.dt),
+                horizon_s: round_sig(hz.samples as f64 * data.dt),
                 floor: hz
                     .floors
                     .iter()

@@ -44,6 +44,11 @@ pub struct Fit {
     pub before: BTreeMap<String, f64>,
     pub after: BTreeMap<String, f64>,
     pub held_out: bool,
+    /// The prediction horizon (s) the errors are measured on, when the replay is
+    /// multiple shooting with refined start states: of the horizons compared, the
+    /// one where the correction lowers the training error most.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon_s: Option<f64>,
 }
 
 /// The mismatch report.

@@ -7,6 +7,7 @@
 use super::candidates::{apply, structural_look_alike, Candidate, Param};
 use super::data::{Data, Signal};
 use super::fit::{fit, Budget};
+use super::horizons::Horizon;
 use super::noise::rms_error;
 use super::replay::{predict, Method, Model, Opts};
 use rayon::prelude::*;
@@ -19,8 +20,13 @@ pub const PARAMETER_PENALTY: f64 = 0.03;
 pub const SIGNIFICANT_DROP: f64 = 0.25;
 /// Candidates within this fraction of the best penalised score are look-alikes.
 pub const LOOK_ALIKE: f64 = 0.10;
+/// Candidates of a later round refitted jointly with the effects already chosen.
+pub const BEAM: usize = 3;
 /// Candidates within this fraction of the best are a tie the prior breaks.
 pub const TIE: f64 = 0.02;
+
+/// RMS error per signal (m, rad).
+pub type SignalErrors = Vec<(Signal, f64)>;
 
 /// The fitting problem: data, nominal model, replay method, floors and the split.
 pub struct Problem<'a> {
@@ -38,6 +44,9 @@ pub struct Problem<'a> {
     /// loop with stiction now and then miss a stick-slip event by a few
     /// milliseconds, whatever the model; such samples must not steer the fit.
     pub robust: Option<f64>,
+    /// The horizons the fits and comparisons use, start states and declared
+    /// parameters refined on each ([`Horizon`]); empty for a whole-run replay.
+    pub horizons: Vec<Horizon>,
 }
 
 /// Cauchy's loss `c^2 ln(1 + (z/c)^2)`: `z^2` for small residuals, logarithmic for
@@ -65,6 +74,8 @@ pub struct Evaluated {
     /// Training cost (sum of squared normalised residuals).
     pub train_cost: f64,
     pub evaluations: usize,
+    /// Held-out RMS per signal on each of the problem's horizons (m, rad).
+    pub per_horizon: Vec<Vec<(Signal, f64)>>,
 }
 
 impl Evaluated {
@@ -92,6 +103,13 @@ impl Problem<'_> {
 
     /// Normalised residuals on the training part, every `stride` samples.
     pub fn residuals(&self, model: &Model) -> Vec<f64> {
+        if !self.horizons.is_empty() {
+            return self
+                .horizons
+                .iter()
+                .flat_map(|h| self.horizon_residuals(h, model))
+                .collect();
+        }
         let p = predict(self.data, model, self.method, self.train.clone(), self.opts);
         let mut r = Vec::with_capacity(2 * p.x.len() / self.stride + 2);
         for &(s, floor) in &self.floors {
@@ -112,8 +130,55 @@ impl Problem<'_> {
         r
     }
 
-    /// Held-out RMS per signal, and the combined score in floor units.
-    pub fn held_out(&self, model: &Model) -> (Vec<(Signal, f64)>, f64) {
+    /// Normalised refined residuals of `model` on the training part of horizon `h`.
+    pub fn horizon_residuals(&self, h: &Horizon, model: &Model) -> Vec<f64> {
+        let p = predict(self.data, model, h.method, self.train.clone(), self.opts);
+        h.residuals(self.data, &p, self.train.clone(), self.robust)
+    }
+
+    /// Held-out RMS per signal on each horizon, the nuisance fitted on the training
+    /// part: the declared parameters are parameters, the start states are states
+    /// (refined on every segment, held out or not).
+    fn held_out_horizons(&self, model: &Model) -> Vec<Vec<(Signal, f64)>> {
+        self.horizons
+            .iter()
+            .map(|h| self.held_on(h, model))
+            .collect()
+    }
+
+    /// Held-out RMS per signal (m, rad) of `model` on horizon `h`, the nuisance
+    /// fitted on the training part.
+    pub fn held_on(&self, h: &Horizon, model: &Model) -> Vec<(Signal, f64)> {
+        let p = predict(self.data, model, h.method, 0..self.held.end, self.opts);
+        let nu = h.nuisance(self.data, &p, self.train.clone());
+        let e = h.rms_with(self.data, &p, self.held.clone(), &nu);
+        self.floors.iter().map(|(s, _)| *s).zip(e).collect()
+    }
+
+    /// Held-out RMS per signal (on horizons: their quadratic mean), the combined
+    /// score in floor units, and the per-horizon errors.
+    pub fn held_out(&self, model: &Model) -> (SignalErrors, f64, Vec<SignalErrors>) {
+        if !self.horizons.is_empty() {
+            let per = self.held_out_horizons(model);
+            let k = per.len().max(1) as f64;
+            let score = (per
+                .iter()
+                .zip(&self.horizons)
+                .map(|(e, h)| combined_score(e, &h.floors).powi(2))
+                .sum::<f64>()
+                / k)
+                .sqrt();
+            let held = self
+                .floors
+                .iter()
+                .enumerate()
+                .map(|(si, (s, _))| {
+                    let ss: f64 = per.iter().map(|e| e[si].1.powi(2)).sum();
+                    (*s, (ss / k).sqrt())
+                })
+                .collect();
+            return (held, score, per);
+        }
         let range = match self.method {
             // A whole-run replay must run through the training part to get there.
             Method::ClosedLoop | Method::RecordedInput => 0..self.held.end,
@@ -133,7 +198,7 @@ impl Problem<'_> {
         // The comparison stays plain RMS: a model must reproduce every sample, the
         // robust loss only keeps rare stick-slip misses from steering the fit.
         let score = self.score(&held);
-        (held, score)
+        (held, score, Vec::new())
     }
 
     /// Combined score: RMS over signals of each signal's RMS in floor units.
@@ -143,7 +208,7 @@ impl Problem<'_> {
 
     /// The nominal model, evaluated.
     pub fn evaluate_nominal(&self) -> Evaluated {
-        let (held, score) = self.held_out(&self.nominal);
+        let (held, score, per_horizon) = self.held_out(&self.nominal);
         let r = self.residuals(&self.nominal);
         Evaluated {
             terms: vec![],
@@ -151,6 +216,7 @@ impl Problem<'_> {
             score,
             train_cost: r.iter().map(|v| v * v).sum(),
             evaluations: 2,
+            per_horizon,
         }
     }
 
@@ -177,13 +243,14 @@ impl Problem<'_> {
             candidate: new,
             values: f.values,
         });
-        let (held, score) = self.held_out(&self.model(cands, &terms));
+        let (held, score, per_horizon) = self.held_out(&self.model(cands, &terms));
         Evaluated {
             terms,
             held,
             score,
             train_cost: f.cost,
             evaluations: f.evaluations + 1,
+            per_horizon,
         }
     }
 
@@ -224,7 +291,7 @@ impl Problem<'_> {
             return e.clone();
         }
         let terms = split(&f.values);
-        let (held, score) = self.held_out(&self.model(cands, &terms));
+        let (held, score, per_horizon) = self.held_out(&self.model(cands, &terms));
         if score > e.score {
             return e.clone();
         }
@@ -234,6 +301,7 @@ impl Problem<'_> {
             score,
             train_cost: f.cost,
             evaluations: e.evaluations + f.evaluations + 1,
+            per_horizon,
         }
     }
 }
@@ -294,6 +362,22 @@ pub fn search(
             .collect();
         evaluations += fits.iter().map(|f| f.evaluations).sum::<usize>();
         fits.sort_by(|a, b| a.penalised(cands).total_cmp(&b.penalised(cands)));
+        // Beyond the first effect, the best few are refitted jointly with the effects
+        // already chosen: an effect fitted alone absorbs part of another's error (a
+        // Stribeck excess takes some of a gain error), and only the joint fit shows
+        // what the pair explains.
+        if round > 0 {
+            let k = BEAM.min(fits.len());
+            let joint: Vec<Evaluated> = fits[..k]
+                .par_iter()
+                .map(|f| prob.polish(cands, f))
+                .collect();
+            evaluations += joint.iter().map(|f| f.evaluations).sum::<usize>();
+            for (f, j) in fits.iter_mut().zip(joint) {
+                *f = j;
+            }
+            fits.sort_by(|a, b| a.penalised(cands).total_cmp(&b.penalised(cands)));
+        }
         if round == 0 {
             singles = fits.clone();
             // Later rounds refit every candidate, not only those that explained

@@ -30,7 +30,10 @@ const CASES: [&str; 15] = [
 
 /// Cases right today. The goal is 13 (the edge README's rule); this guards what is reached so far
 /// against regressions and is raised as the diagnosis improves.
-const AT_LEAST: usize = 5;
+const AT_LEAST: usize = 6;
+
+/// Cases right with the fits on the refined horizons (`Options::refined_horizons`).
+const AT_LEAST_REFINED: usize = 8;
 
 fn dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../tests/data/edge")
@@ -104,12 +107,26 @@ fn score(report: &Report, key: &Value, side: &Value) -> Result<(), String> {
 
 #[test]
 fn edge_set_is_diagnosed_by_the_readme_rule() {
+    edge_set(&Options::default(), AT_LEAST);
+}
+
+/// The same with the fits and comparisons on the refined horizons: start states and
+/// declared parameters fitted as nuisance on the ladder's most telling horizons.
+#[test]
+fn edge_set_on_refined_horizons() {
+    let opts = Options {
+        refined_horizons: true,
+        ..Options::default()
+    };
+    edge_set(&opts, AT_LEAST_REFINED);
+}
+
+fn edge_set(opts: &Options, at_least: usize) {
     let mut right = Vec::new();
     let mut wrong = Vec::new();
     for name in CASES {
         let (rec, key, side) = read(name);
-        let out = diagnose(&rec, &RigParams::default(), &Options::default(), &|_, _| {})
-            .expect("diagnosis");
+        let out = diagnose(&rec, &RigParams::default(), opts, &|_, _| {}).expect("diagnosis");
         if name == "gantry_cogging_e15" {
             cogging_is_unexplained_with_what_is_left(&out.report);
         }
@@ -125,8 +142,8 @@ fn edge_set_is_diagnosed_by_the_readme_rule() {
         wrong.join("\n  ")
     );
     assert!(
-        right.len() >= AT_LEAST,
-        "{}/{} right (at least {AT_LEAST} expected); wrong:\n  {}",
+        right.len() >= at_least,
+        "{}/{} right (at least {at_least} expected); wrong:\n  {}",
         right.len(),
         CASES.len(),
         wrong.join("\n  ")
