@@ -4,36 +4,48 @@
 
 pub mod auth;
 pub mod courses;
+pub mod csrf;
 pub mod diagnosis;
 pub mod error;
 pub mod extract;
 pub mod grading;
 pub mod jobs;
+pub mod json_errors;
 pub mod live;
 pub mod openapi;
 pub mod page;
 pub mod rigs;
 pub mod slots;
 pub mod state;
+pub mod tokens;
 pub mod users;
+pub mod ws_limits;
 
 use axum::http::StatusCode;
 use axum::response::{Html, IntoResponse};
-use axum::routing::{any, get, post};
+use axum::routing::{any, delete, get, post};
 use axum::Router;
 use state::AppState;
 use std::path::Path;
 use tower_http::compression::CompressionLayer;
 use tower_http::services::{ServeDir, ServeFile};
 
-/// The whole application.
+/// The whole application. Around the routes, innermost first: the cross-site
+/// check (before any handler runs), the rewrite of the framework's plain-text
+/// errors into the JSON shape, and compression (outermost, so that the rewrite
+/// reads plain bodies).
 pub fn router(state: AppState) -> Router {
     let web_dir = state.config.web_dir.clone();
+    let origins = csrf::OriginPolicy {
+        public_origin: state.config.public_origin.clone(),
+    };
     api_routes()
         .merge(extra_routes())
         .route("/api/openapi.json", get(openapi::document))
         .route("/api/{*rest}", any(api_not_found))
         .fallback_service(web(&web_dir))
+        .layer(axum::middleware::from_fn_with_state(origins, csrf::check))
+        .layer(axum::middleware::from_fn(json_errors::rewrite))
         .layer(compression())
         .with_state(state)
 }
@@ -50,7 +62,12 @@ fn api_routes() -> Router<AppState> {
     Router::new()
         .route("/api/login", post(auth::login))
         .route("/api/logout", post(auth::logout))
-        .route("/api/tokens", post(auth::create_token))
+        .route("/api/tokens", post(tokens::create).get(tokens::list))
+        .route("/api/tokens/{id}", delete(tokens::revoke))
+        .route(
+            "/api/users/{id}/login-pause",
+            delete(auth::lift_login_pause),
+        )
         .route("/api/me", get(users::me))
         .route("/api/users", post(users::create).get(users::list))
         .route("/api/courses", post(courses::create).get(courses::list))
@@ -69,7 +86,7 @@ fn api_routes() -> Router<AppState> {
         .route("/api/rigs/{name}/live", get(live::rig_live))
         .route(
             "/api/slots/{id}",
-            axum::routing::delete(slots::delete).patch(slots::move_slot),
+            delete(slots::delete).patch(slots::move_slot),
         )
         .route(
             "/api/slots/{id}/book",
