@@ -117,6 +117,7 @@ fn start_server(
                             )
                             .map_err(|e| anyhow::anyhow!(e))?,
                         )),
+                        link: None,
                     }],
                 )
                 .await?;

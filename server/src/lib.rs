@@ -9,6 +9,7 @@
 //! (the domain: plain structs and functions, no axum), which uses [`db`], `rt-loop`
 //! and the library crates.
 
+pub mod agent;
 pub mod cli;
 pub mod db;
 pub mod http;

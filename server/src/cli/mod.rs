@@ -9,6 +9,8 @@ pub mod design;
 pub mod diagnose;
 pub mod grade;
 pub mod identify;
+pub mod rig;
+pub mod rig_agent;
 pub mod rig_emulator;
 pub mod rt_bench;
 pub mod serve;
@@ -49,6 +51,10 @@ pub enum Command {
     Diagnose(diagnose::Args),
     /// Identify a rig's parameters from identification experiments.
     Identify(identify::Args),
+    /// Rigs served by rig agents: `rig add --name NAME` prints a rig token.
+    Rig(rig::Args),
+    /// Serve a rig on this machine to a lab server elsewhere (dials out over WebSocket).
+    RigAgent(rig_agent::Args),
 }
 
 /// Parse the command line and run it; errors are printed, never panicked.
@@ -65,6 +71,8 @@ pub fn main() -> ExitCode {
         Command::Grade(a) => grade::run(a),
         Command::Diagnose(a) => diagnose::run(a),
         Command::Identify(a) => identify::run(a),
+        Command::Rig(a) => rig::run(a),
+        Command::RigAgent(a) => rig_agent::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,12 +7,10 @@
 use super::sim_effect::{per_rig, SimEffect};
 use crate::http::state::AppState;
 use crate::lab::rigs::driver::{EmulatedRig, RigDriver};
-use crate::lab::rigs::rt_rig::RtRig;
+use crate::lab::rigs::rt_rig::{self, RtRig};
 use crate::lab::rigs::{RigSpec, Rigs};
 use crate::lab::Config;
 use anyhow::Context;
-use rt_loop::daq::serial::{SerialConfig, SerialDaq};
-use rt_loop::daq::sim::SimDaq;
 use rt_loop::effects::Effects;
 use rt_loop::RigParams;
 use std::io::Write;
@@ -69,10 +67,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// rig if the loop cannot start here.
 /// `effects` is the concealed physics of its plant (`--sim-effect`).
 fn sim_driver(name: &str, params: &RigParams, effects: Effects) -> Box<dyn RigDriver> {
-    match RtRig::spawn(
-        Box::new(SimDaq::new(params.clone(), effects)),
-        params.clone(),
-    ) {
+    match RtRig::simulated(params, effects, rt_rig::loop_config()) {
         Ok(r) => Box::new(r),
         Err(e) => {
             tracing::warn!(
@@ -85,15 +80,7 @@ fn sim_driver(name: &str, params: &RigParams, effects: Effects) -> Box<dyn RigDr
 
 /// A serial rig: open the board, start the loop, home. `None` (offline) on failure.
 fn serial_driver(name: &str, device: &str, params: &RigParams) -> Option<Box<dyn RigDriver>> {
-    let cfg = SerialConfig {
-        path: device.to_string(),
-        ..SerialConfig::default()
-    };
-    let result = SerialDaq::open(cfg, params)
-        .map_err(|e| e.to_string())
-        .and_then(|daq| RtRig::spawn(Box::new(daq), params.clone()))
-        .and_then(|mut rig| rig.home_if_needed().map(|()| rig));
-    match result {
+    match RtRig::serial(device, params, rt_rig::loop_config()) {
         Ok(rig) => Some(Box::new(rig)),
         Err(e) => {
             tracing::error!("rig {name} on {device}: {e}; the rig is offline");
@@ -116,6 +103,7 @@ fn rig_specs(args: &Args, params: &RigParams) -> anyhow::Result<Vec<RigSpec>> {
             device: None,
             params_file: params_file.clone(),
             params: params.clone(),
+            link: None,
         });
     }
     for s in &args.rig_serial {
@@ -134,6 +122,7 @@ fn rig_specs(args: &Args, params: &RigParams) -> anyhow::Result<Vec<RigSpec>> {
             params_file: params_file.clone(),
             params: params.clone(),
             driver: serial_driver(name, dev, params),
+            link: None,
         });
     }
     Ok(specs)
@@ -158,6 +147,9 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         let (a, p) = (args.clone(), params.clone());
         tokio::task::spawn_blocking(move || rig_specs(&a, &p)).await??
     };
+    let mut specs = specs;
+    let local: Vec<String> = specs.iter().map(|s| s.name.clone()).collect();
+    specs.extend(crate::lab::rigs::remote_specs(&pool, &local).await?);
     let rigs = Rigs::register(&pool, specs).await?;
     let config = Config {
         queued_limit_rig: args.queue_limit,
@@ -184,7 +176,10 @@ async fn serve(args: Args) -> anyhow::Result<()> {
     let addr = listener.local_addr()?;
     println!("listening on http://{addr}");
     std::io::stdout().flush()?;
-    axum::serve(listener, crate::http::router(state))
+    // The peer's address: the rigs page shows where each agent connects from.
+    let app =
+        crate::http::router(state).into_make_service_with_connect_info::<std::net::SocketAddr>();
+    axum::serve(listener, app)
         .with_graceful_shutdown(async {
             let _ = tokio::signal::ctrl_c().await;
         })

@@ -71,7 +71,7 @@ pub async fn diagnose_job(
     let base = st
         .rigs
         .get(&job.target)
-        .map(|r| r.params.clone())
+        .map(|r| r.params())
         .unwrap_or_default();
     let out = tokio::task::spawn_blocking(move || diagnose(&rec, &base, &opts, &|_, _| {}))
         .await

@@ -455,7 +455,7 @@ async fn grade_attempt(st: &AppState, attempt_id: i64, first: bool) -> ApiResult
                     reason: v["reason"].as_str().unwrap_or("unknown").to_string(),
                 });
             let params = match st.rigs.get(&job.target) {
-                Some(rig) => rig.params.clone(),
+                Some(rig) => rig.params(),
                 None => jobs::runner::virtual_params(),
             };
             if a.spec.disturbance.is_some() && !rec.meta.extra.contains_key("disturbances") {

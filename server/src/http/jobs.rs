@@ -56,7 +56,7 @@ pub async fn submit(
                 .rigs
                 .get(name)
                 .ok_or_else(|| ApiError::validation("target", "unknown rig"))?;
-            (rig.params.clone(), st.config.queued_limit_rig)
+            (rig.params(), st.config.queued_limit_rig)
         }
     };
     let (configuration, controller, p2) =

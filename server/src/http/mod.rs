@@ -2,6 +2,7 @@
 //! UI's built files everywhere else. Handlers parse, check who asks, call the lab
 //! and render; the lab does the work.
 
+pub mod agent;
 pub mod auth;
 pub mod courses;
 pub mod diagnosis;
@@ -88,6 +89,7 @@ pub fn extra_routes() -> Router<AppState> {
     Router::new()
         .merge(grading::routes())
         .merge(diagnosis::routes())
+        .merge(agent::routes())
 }
 
 async fn api_not_found() -> crate::lab::error::ApiError {

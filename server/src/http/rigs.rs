@@ -14,8 +14,8 @@ use serde::Deserialize;
 #[utoipa::path(get, path = "/api/rigs", responses((status = 200, body = [RigView])))]
 pub async fn list(State(st): State<AppState>, _user: CurrentUser) -> ApiResult<Json<Vec<RigView>>> {
     let mut out = Vec::new();
-    for name in st.rigs.names() {
-        out.push(rigs::view(&st.db, &name).await?);
+    for rig in st.rigs.all() {
+        out.push(rigs::view(&st.db, &rig).await?);
     }
     Ok(Json(out))
 }
@@ -49,5 +49,5 @@ pub async fn patch(
         rigs::bring_online(&st.db, &rig).await?;
     }
     st.rigs.wake(&name);
-    Ok(Json(rigs::view(&st.db, &name).await?))
+    Ok(Json(rigs::view(&st.db, &rig).await?))
 }

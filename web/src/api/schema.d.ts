@@ -4,6 +4,27 @@
  */
 
 export interface paths {
+    "/api/agent": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * `GET /api/agent`: a rig agent's link. 401 for an unknown or revoked token, 400
+         *     for another protocol version, 409 when the rig is attached here or another
+         *     agent serves it.
+         */
+        get: operations["connect"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/api/assignments/{id}": {
         parameters: {
             query?: never;
@@ -357,6 +378,41 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/api/rig-tokens": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /** `GET /api/rig-tokens` (admins) */
+        get: operations["list_tokens"];
+        put?: never;
+        /** `POST /api/rig-tokens` (admins): a token for a rig, shown once. */
+        post: operations["agent_create_token"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/rig-tokens/{id}": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        post?: never;
+        /** `DELETE /api/rig-tokens/{id}` (admins): revoke; its agent is disconnected. */
+        delete: operations["revoke_token"];
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/api/rigs": {
         parameters: {
             query?: never;
@@ -492,7 +548,7 @@ export interface paths {
         get?: never;
         put?: never;
         /** `POST /api/tokens` */
-        post: operations["create_token"];
+        post: operations["auth_create_token"];
         delete?: never;
         options?: never;
         head?: never;
@@ -521,6 +577,22 @@ export interface paths {
 export type webhooks = Record<string, never>;
 export interface components {
     schemas: {
+        /** @description What the rig can do, as the agent announces it. */
+        Capabilities: {
+            /** @description The agent's software version (`cartpole-lab --version`). */
+            agent_version: string;
+            /** @description `serial` (the interface board) or `simulated` (the agent's simulated DAQ). */
+            backend: string;
+            /** @description The configurations the rig is built for. */
+            configurations: string[];
+            /**
+             * Format: double
+             * @description The loop's control rate (Hz).
+             */
+            control_rate_hz: number;
+            /** @description The board's device on the agent's machine (`/dev/ttyACM0`), if any. */
+            device?: string | null;
+        };
         Course: {
             /** Format: int64 */
             id: number;
@@ -539,6 +611,29 @@ export interface components {
             /** Format: int64 */
             member_count: number;
             name: string;
+        };
+        /** @description A rig's link as the rigs listing shows it. */
+        LinkView: {
+            capabilities?: null | components["schemas"]["Capabilities"];
+            connected_at?: string | null;
+            disconnected_at?: string | null;
+            /** @description The last link error (the agent's or ours). */
+            last_error?: string | null;
+            /**
+             * Format: double
+             * @description Seconds since the last heartbeat answer.
+             */
+            last_heartbeat_age_s?: number | null;
+            last_heartbeat_at?: string | null;
+            /** @description The agent's address as the server sees it (the proxy's, behind one). */
+            peer?: string | null;
+            /**
+             * Format: double
+             * @description The last ping's round-trip time (ms).
+             */
+            rtt_ms?: number | null;
+            /** @description `connected`, `disconnected` or `never_connected`. */
+            state: string;
         };
         LoginRequest: {
             name: string;
@@ -572,11 +667,27 @@ export interface components {
             online?: boolean | null;
             open_queue?: boolean | null;
         };
+        /** @description A rig token as admins see it (never its secret). */
+        RigToken: {
+            created_at: string;
+            /** Format: int64 */
+            id: number;
+            last_used_at?: string | null;
+            revoked_at?: string | null;
+            rig: string;
+        };
+        RigTokenRequest: {
+            /** @description The rig the token serves (a new name adds a rig served by an agent). */
+            rig: string;
+        };
         /** @description A rig as the API shows it. */
         RigView: {
+            /** @description `local` (this server drives it) or `agent` (a rig agent on another machine). */
+            attached: string;
             backend: string;
             current_slot: Record<string, never>;
             device?: string | null;
+            link?: null | components["schemas"]["LinkView"];
             name: string;
             open_queue: boolean;
             params_file?: string | null;
@@ -632,6 +743,42 @@ export interface components {
 }
 export type $defs = Record<string, never>;
 export interface operations {
+    connect: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description the agent's WebSocket (docs/agent-protocol.md) */
+            101: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+        };
+    };
     get_one: {
         parameters: {
             query?: never;
@@ -1429,6 +1576,68 @@ export interface operations {
             };
         };
     };
+    list_tokens: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["RigToken"][];
+                };
+            };
+        };
+    };
+    agent_create_token: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["RigTokenRequest"];
+            };
+        };
+        responses: {
+            /** @description `{id, rig, token}` */
+            201: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+        };
+    };
+    revoke_token: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path: {
+                id: number;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["RigToken"];
+                };
+            };
+        };
+    };
     rigs_list: {
         parameters: {
             query?: never;
@@ -1706,7 +1915,7 @@ export interface operations {
             };
         };
     };
-    create_token: {
+    auth_create_token: {
         parameters: {
             query?: never;
             header?: never;

@@ -16,22 +16,25 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// A rig whose loop delivers nothing for this long is offline.
-const SILENCE_LIMIT: Duration = Duration::from_secs(2);
 /// How often the worker polls the loop.
 const POLL: Duration = Duration::from_millis(10);
 
 /// Start the workers of every rig.
 pub fn spawn_all(lab: &Lab) {
     for rig in lab.rigs.all() {
-        let lab = lab.clone();
-        tokio::spawn(async move { work(lab, rig).await });
+        spawn(lab, rig);
     }
+}
+
+/// Start the worker of one rig (a rig added while the server runs).
+pub fn spawn(lab: &Lab, rig: Arc<RigRuntime>) {
+    let lab = lab.clone();
+    tokio::spawn(async move { work(lab, rig).await });
 }
 
 async fn work(lab: Lab, rig: Arc<RigRuntime>) {
     loop {
-        if !rig.is_offline() {
+        if !rig.is_offline() && rig.driver_ready() {
             match queue::next_eligible(&lab.db, &rig.name).await {
                 Ok(Some(id)) => match store::mark_running(&lab.db, id).await {
                     Ok(true) => {
@@ -82,8 +85,9 @@ async fn run_job(lab: &Lab, rig: &Arc<RigRuntime>, id: i64) -> ApiResult<()> {
     let configuration: Configuration = job.configuration.parse().map_err(ApiError::internal)?;
     let reference =
         serde_json::from_value(job.request()?["reference"].clone()).map_err(ApiError::internal)?;
+    let params = rig.params();
     let exp = experiment::build(
-        &rig.params,
+        &params,
         configuration,
         job.gains()?,
         reference,
@@ -117,7 +121,7 @@ async fn run_job(lab: &Lab, rig: &Arc<RigRuntime>, id: i64) -> ApiResult<()> {
         }
     }
     let has_rec = !rec.is_empty();
-    let m = has_rec.then(|| metrics::compute(&rec, configuration, rig.params.force_limit_n, 0));
+    let m = has_rec.then(|| metrics::compute(&rec, configuration, params.force_limit_n, 0));
     let base = serde_json::json!({"backend": "rig", "rig": rig.name});
     let with_loop = |loop_t: &serde_json::Value| {
         let mut t = base.clone();
@@ -155,8 +159,13 @@ async fn run_job(lab: &Lab, rig: &Arc<RigRuntime>, id: i64) -> ApiResult<()> {
     super::finish(lab, id, out).await?;
     lab.live.close(id);
     rig.end();
-    rig.set_status(&lab.db, if offline { "offline" } else { "idle" }, None)
-        .await;
+    let ready = rig.driver_stored();
+    rig.set_status(
+        &lab.db,
+        if offline || !ready { "offline" } else { "idle" },
+        None,
+    )
+    .await;
     Ok(())
 }
 
@@ -180,6 +189,7 @@ fn drive(
     let mut samples: Vec<Sample> = Vec::with_capacity(exp.samples());
     let mut buf = Vec::with_capacity(1024);
     let mut last_progress = Instant::now();
+    let silence_limit = d.silence_limit();
     let mut aborting = false;
     let end = loop {
         std::thread::sleep(POLL);
@@ -219,11 +229,11 @@ fn drive(
             }
             None => {}
         }
-        if last_progress.elapsed() > SILENCE_LIMIT {
+        if last_progress.elapsed() > silence_limit {
             d.abort();
             break RunEnd::Offline(format!(
                 "the rig's loop stopped reporting for {} s",
-                SILENCE_LIMIT.as_secs()
+                silence_limit.as_secs()
             ));
         }
     };
@@ -271,7 +281,7 @@ mod tests {
         // Declared offline after the silence limit, long before the run's 10 s.
         let waited = t0.elapsed();
         assert!(
-            waited >= SILENCE_LIMIT && waited < Duration::from_secs(9),
+            waited >= Duration::from_secs(2) && waited < Duration::from_secs(9),
             "{waited:?}"
         );
     }

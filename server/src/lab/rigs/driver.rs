@@ -56,6 +56,17 @@ pub trait RigDriver: Send {
     /// Move the samples recorded since the last call into `out`.
     fn drain_samples(&mut self, out: &mut Vec<Sample>);
     fn poll_event(&mut self) -> Option<DriverEvent>;
+    /// A loop that delivers nothing for this long during a run is offline (a
+    /// remote rig waits longer: its link may come back with the samples).
+    fn silence_limit(&self) -> Duration {
+        Duration::from_secs(2)
+    }
+    /// Whether the rig can take a run now (a remote rig: its agent is connected).
+    fn is_ready(&self) -> bool {
+        true
+    }
+    /// The last run's recording is stored: a driver that keeps a copy may drop it.
+    fn stored(&mut self) {}
 }
 
 /// A simulated rig that behaves like a real one in time: the run is computed by the

@@ -1,10 +1,13 @@
 //! Rigs: one row each (name, backend, parameters, status) and, in memory, its
 //! driver, its worker's wake-up and its live status (docs/api.md, "Rigs").
 
+pub mod agent_protocol;
 pub mod driver;
 pub mod queue;
+pub mod remote;
 pub mod rt_rig;
 pub mod slots;
+pub mod tokens;
 
 use crate::lab::error::{ApiError, ApiResult};
 use crate::lab::job_status::JobStatus;
@@ -14,7 +17,7 @@ use serde::Serialize;
 use sqlx::SqlitePool;
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, RwLock};
 use tokio::sync::{watch, Notify};
 
 /// What spectators see of a rig.
@@ -33,21 +36,96 @@ pub struct RigSpec {
     pub params: RigParams,
     /// `None`: the rig cannot run (its backend is not available): it stays offline.
     pub driver: Option<Box<dyn RigDriver>>,
+    /// A rig served by a rig agent: its link (the driver is a `RemoteRig` on it).
+    pub link: Option<Arc<remote::AgentLink>>,
+}
+
+impl RigSpec {
+    /// A rig served by a rig agent: offline until its agent connects, its model the
+    /// last one an agent declared (`params`).
+    pub fn remote(name: &str, params: RigParams) -> Self {
+        let link = remote::AgentLink::new(name);
+        Self {
+            name: name.to_string(),
+            backend: "serial",
+            device: None,
+            params_file: None,
+            params,
+            driver: Some(Box::new(remote::RemoteRig::new(link.clone()))),
+            link: Some(link),
+        }
+    }
 }
 
 /// A rig at run time.
 pub struct RigRuntime {
     pub name: String,
-    pub params: RigParams,
+    params: RwLock<RigParams>,
     pub(crate) wake: Notify,
     pub status: watch::Sender<RigStatus>,
     driver: Mutex<Option<Box<dyn RigDriver>>>,
     current: Mutex<Option<(i64, Arc<AtomicBool>, String)>>,
+    /// Set for a rig served by a rig agent.
+    pub link: Option<Arc<remote::AgentLink>>,
 }
 
 impl RigRuntime {
     pub fn is_offline(&self) -> bool {
         self.status.borrow().status == "offline"
+    }
+
+    pub fn is_busy(&self) -> bool {
+        self.status.borrow().status == "busy"
+    }
+
+    /// The rig's declared model (for a remote rig, the one its agent announced).
+    pub fn params(&self) -> RigParams {
+        self.params
+            .read()
+            .map(|p| p.clone())
+            .unwrap_or_else(|p| p.into_inner().clone())
+    }
+
+    /// A remote rig's agent announced its model, backend and device.
+    pub async fn declare(
+        &self,
+        db: &SqlitePool,
+        params: RigParams,
+        backend: &str,
+        device: Option<&str>,
+    ) -> anyhow::Result<()> {
+        let json = serde_json::to_string(&params)?;
+        if let Ok(mut p) = self.params.write() {
+            *p = params;
+        }
+        sqlx::query("UPDATE rigs SET params_json = ?, backend = ?, device = ? WHERE name = ?")
+            .bind(json)
+            .bind(backend)
+            .bind(device)
+            .bind(&self.name)
+            .execute(db)
+            .await?;
+        Ok(())
+    }
+
+    /// Whether the driver can take a run (it is here, and ready); tells a driver
+    /// that keeps a copy of the last run's recording that it is stored.
+    pub(crate) fn driver_stored(&self) -> bool {
+        match self.driver.lock() {
+            Ok(mut g) => g.as_mut().is_some_and(|d| {
+                d.stored();
+                d.is_ready()
+            }),
+            Err(_) => false,
+        }
+    }
+
+    /// Whether the driver is here and ready for a run.
+    pub fn driver_ready(&self) -> bool {
+        match self.driver.lock() {
+            Ok(g) => g.as_ref().is_some_and(|d| d.is_ready()),
+            Err(_) => false,
+        }
     }
 
     pub(crate) fn take_driver(&self) -> Option<Box<dyn RigDriver>> {
@@ -107,30 +185,54 @@ impl RigRuntime {
     }
 }
 
-/// All rigs of this server.
+/// All rigs of this server (a rig served by an agent may join while it runs).
 #[derive(Default)]
 pub struct Rigs {
-    map: BTreeMap<String, Arc<RigRuntime>>,
+    map: RwLock<BTreeMap<String, Arc<RigRuntime>>>,
 }
 
 impl Rigs {
+    fn read(&self) -> std::sync::RwLockReadGuard<'_, BTreeMap<String, Arc<RigRuntime>>> {
+        self.map.read().unwrap_or_else(|p| p.into_inner())
+    }
+
     pub fn get(&self, name: &str) -> Option<Arc<RigRuntime>> {
-        self.map.get(name).cloned()
+        self.read().get(name).cloned()
     }
 
     pub fn names(&self) -> Vec<String> {
-        self.map.keys().cloned().collect()
+        self.read().keys().cloned().collect()
     }
 
     pub fn all(&self) -> Vec<Arc<RigRuntime>> {
-        self.map.values().cloned().collect()
+        self.read().values().cloned().collect()
     }
 
     /// Tell a rig's worker that its queue changed.
     pub fn wake(&self, name: &str) {
-        if let Some(r) = self.map.get(name) {
+        if let Some(r) = self.read().get(name) {
             r.wake.notify_one();
         }
+    }
+
+    /// Add a rig served by an agent (its token was made while the server ran); the
+    /// caller starts its worker. `None` if a rig of that name exists.
+    pub async fn add_remote(
+        &self,
+        db: &SqlitePool,
+        name: &str,
+    ) -> anyhow::Result<Option<Arc<RigRuntime>>> {
+        if self.get(name).is_some() {
+            return Ok(None);
+        }
+        let params = last_declared(db, name).await?.unwrap_or_default();
+        let rt = Arc::new(register_one(db, RigSpec::remote(name, params)).await?);
+        let mut map = self.map.write().unwrap_or_else(|p| p.into_inner());
+        if map.contains_key(name) {
+            return Ok(None);
+        }
+        map.insert(name.to_string(), rt.clone());
+        Ok(Some(rt))
     }
 
     /// Register the rigs in the database (rows kept across restarts, their
@@ -139,36 +241,72 @@ impl Rigs {
     pub async fn register(db: &SqlitePool, specs: Vec<RigSpec>) -> anyhow::Result<Self> {
         let mut map = BTreeMap::new();
         for s in specs {
-            let status = if s.driver.is_some() {
-                "idle"
-            } else {
-                "offline"
-            };
-            sqlx::query(
-                "INSERT INTO rigs (name, backend, device, params_file, params_json, status) VALUES (?, ?, ?, ?, ?, ?)
-                 ON CONFLICT(name) DO UPDATE SET backend = excluded.backend, device = excluded.device,
-                    params_file = excluded.params_file, params_json = excluded.params_json, status = excluded.status",
-            )
-            .bind(&s.name)
-            .bind(s.backend)
-            .bind(&s.device)
-            .bind(&s.params_file)
-            .bind(serde_json::to_string(&s.params)?)
-            .bind(status)
-            .execute(db)
-            .await?;
-            let rt = RigRuntime {
-                name: s.name.clone(),
-                params: s.params,
-                wake: Notify::new(),
-                status: watch::channel(RigStatus { status, job: None }).0,
-                driver: Mutex::new(s.driver),
-                current: Mutex::new(None),
-            };
-            map.insert(s.name, Arc::new(rt));
+            let name = s.name.clone();
+            map.insert(name, Arc::new(register_one(db, s).await?));
         }
-        Ok(Self { map })
+        Ok(Self {
+            map: RwLock::new(map),
+        })
     }
+}
+
+/// The specs of the rigs served by agents: every name with a live rig token, but
+/// those attached here (`local`), each with the model its agent last declared.
+pub async fn remote_specs(db: &SqlitePool, local: &[String]) -> anyhow::Result<Vec<RigSpec>> {
+    let mut out = Vec::new();
+    for name in tokens::rigs_with_tokens(db).await? {
+        if local.contains(&name) {
+            tracing::warn!("rig {name}: attached here, so its rig token is not used");
+            continue;
+        }
+        let params = last_declared(db, &name).await?.unwrap_or_default();
+        out.push(RigSpec::remote(&name, params));
+    }
+    Ok(out)
+}
+
+/// The model last stored for a rig (its agent's declaration), if any.
+async fn last_declared(db: &SqlitePool, name: &str) -> anyhow::Result<Option<RigParams>> {
+    let json: Option<String> = sqlx::query_scalar("SELECT params_json FROM rigs WHERE name = ?")
+        .bind(name)
+        .fetch_optional(db)
+        .await?;
+    Ok(json.and_then(|j| serde_json::from_str(&j).ok()))
+}
+
+/// Store a rig's row and build its run-time state.
+async fn register_one(db: &SqlitePool, s: RigSpec) -> anyhow::Result<RigRuntime> {
+    // A remote rig is offline until its agent says hello.
+    let status = if s.driver.is_some() && s.link.is_none() {
+        "idle"
+    } else {
+        "offline"
+    };
+    let attached = if s.link.is_some() { "agent" } else { "local" };
+    sqlx::query(
+        "INSERT INTO rigs (name, backend, device, params_file, params_json, status, attached) VALUES (?, ?, ?, ?, ?, ?, ?)
+         ON CONFLICT(name) DO UPDATE SET backend = excluded.backend, device = excluded.device,
+            params_file = excluded.params_file, params_json = excluded.params_json, status = excluded.status,
+            attached = excluded.attached",
+    )
+    .bind(&s.name)
+    .bind(s.backend)
+    .bind(&s.device)
+    .bind(&s.params_file)
+    .bind(serde_json::to_string(&s.params)?)
+    .bind(status)
+    .bind(attached)
+    .execute(db)
+    .await?;
+    Ok(RigRuntime {
+        name: s.name,
+        params: RwLock::new(s.params),
+        wake: Notify::new(),
+        status: watch::channel(RigStatus { status, job: None }).0,
+        driver: Mutex::new(s.driver),
+        current: Mutex::new(None),
+        link: s.link,
+    })
 }
 
 /// A rig as the API shows it.
@@ -184,18 +322,30 @@ pub struct RigView {
     pub running_job: Option<i64>,
     #[schema(value_type = Object)]
     pub current_slot: Option<serde_json::Value>,
+    /// `local` (this server drives it) or `agent` (a rig agent on another machine).
+    pub attached: String,
+    /// A remote rig's link to its agent: state, address, round-trip time, heartbeat.
+    pub link: Option<remote::LinkView>,
 }
 
-/// A rig's row with its queue, running job and current slot.
-pub async fn view(db: &SqlitePool, name: &str) -> ApiResult<RigView> {
-    type Row = (String, String, Option<String>, Option<String>, String, bool);
+/// A rig's row with its queue, running job, current slot and link.
+pub async fn view(db: &SqlitePool, rig: &RigRuntime) -> ApiResult<RigView> {
+    type Row = (
+        String,
+        String,
+        Option<String>,
+        Option<String>,
+        String,
+        bool,
+        String,
+    );
     let row: Option<Row> = sqlx::query_as(
-        "SELECT name, backend, device, params_file, status, open_queue FROM rigs WHERE name = ?",
+        "SELECT name, backend, device, params_file, status, open_queue, attached FROM rigs WHERE name = ?",
     )
-    .bind(name)
+    .bind(&rig.name)
     .fetch_optional(db)
     .await?;
-    let (name, backend, device, params_file, status, open_queue) =
+    let (name, backend, device, params_file, status, open_queue, attached) =
         row.ok_or_else(|| ApiError::not_found("rig"))?;
     let running_job = sqlx::query_scalar("SELECT id FROM jobs WHERE target = ? AND status = ?")
         .bind(&name)
@@ -212,6 +362,8 @@ pub async fn view(db: &SqlitePool, name: &str) -> ApiResult<RigView> {
         status,
         open_queue,
         running_job,
+        attached,
+        link: rig.link.as_ref().map(|l| l.view()),
     })
 }
 
@@ -236,6 +388,9 @@ pub async fn bring_online(db: &SqlitePool, rig: &RigRuntime) -> ApiResult<()> {
             ApiError::conflict("this rig's backend is not available in this server")
                 .with_field("online"),
         );
+    }
+    if !rig.driver_ready() {
+        return Err(ApiError::conflict("this rig's agent is not connected").with_field("online"));
     }
     rig.set_status(db, "idle", None).await;
     Ok(())

@@ -5,7 +5,10 @@
 use super::driver::Stopped;
 use super::driver::{DriverEvent, RigDriver, Sample};
 use crate::lab::limits::{FALL_LIMIT_RAD, MAX_DURATION_S, SOFT_LIMIT_M};
+use rt_loop::daq::serial::{SerialConfig, SerialDaq};
+use rt_loop::daq::sim::SimDaq;
 use rt_loop::daq::Daq;
+use rt_loop::effects::Effects;
 use rt_loop::rt::{
     HomingConfig, LoopConfig, RigEvent, RigHandle, RunSpec, StopReason, SupervisorConfig,
 };
@@ -41,12 +44,61 @@ pub struct RtRig {
 impl RtRig {
     /// Start the loop on `daq`.
     pub fn spawn(daq: Box<dyn Daq>, params: RigParams) -> Result<Self, String> {
-        let handle = RigHandle::spawn(daq, params, loop_config()).map_err(|e| e.to_string())?;
+        Self::spawn_with(daq, params, loop_config())
+    }
+
+    /// Start the loop on `daq` with these settings.
+    pub fn spawn_with(
+        daq: Box<dyn Daq>,
+        params: RigParams,
+        cfg: LoopConfig,
+    ) -> Result<Self, String> {
+        let handle = RigHandle::spawn(daq, params, cfg).map_err(|e| e.to_string())?;
         Ok(Self {
             handle,
             buf: Vec::with_capacity(4096),
             run: None,
         })
+    }
+
+    /// The loop on the simulated DAQ, its plant the model plus `effects`.
+    pub fn simulated(
+        params: &RigParams,
+        effects: Effects,
+        cfg: LoopConfig,
+    ) -> Result<Self, String> {
+        Self::spawn_with(
+            Box::new(SimDaq::new(params.clone(), effects)),
+            params.clone(),
+            cfg,
+        )
+    }
+
+    /// The loop on the interface board at `device`, homed if the board needs it
+    /// (blocking, a few seconds).
+    pub fn serial(device: &str, params: &RigParams, cfg: LoopConfig) -> Result<Self, String> {
+        let serial = SerialConfig {
+            path: device.to_string(),
+            ..SerialConfig::default()
+        };
+        let daq = SerialDaq::open(serial, params).map_err(|e| e.to_string())?;
+        let mut rig = Self::spawn_with(Box::new(daq), params.clone(), cfg)?;
+        rig.home_if_needed()?;
+        Ok(rig)
+    }
+
+    /// Start a run under the supervisor `sup` (the agent's: the stricter of the
+    /// server's limits and its own).
+    pub fn start_with(&mut self, exp: &Experiment, sup: SupervisorConfig) -> Result<(), String> {
+        let id = self
+            .handle
+            .start(RunSpec {
+                experiment: exp.clone(),
+                supervisor: sup,
+            })
+            .map_err(|e| e.to_string())?;
+        self.run = Some(id);
+        Ok(())
     }
 
     /// Find the track's zero on the limit switch if the rig needs it (blocking, a
@@ -84,15 +136,7 @@ impl RtRig {
 
 impl RigDriver for RtRig {
     fn start(&mut self, exp: &Experiment) -> Result<(), String> {
-        let id = self
-            .handle
-            .start(RunSpec {
-                experiment: exp.clone(),
-                supervisor: supervisor(),
-            })
-            .map_err(|e| e.to_string())?;
-        self.run = Some(id);
-        Ok(())
+        self.start_with(exp, supervisor())
     }
 
     fn abort(&mut self) {

@@ -1,0 +1,130 @@
+//! Rig tokens: each lets one rig agent serve one named rig, and nothing else (they
+//! live in their own table, which no user check reads). Only the SHA-256 of the
+//! secret is stored; a revoked token stays listed with its revocation time.
+
+use crate::db;
+use crate::lab::error::{ApiError, ApiResult};
+use base64::Engine;
+use rand::RngCore;
+use serde::Serialize;
+use sha2::{Digest, Sha256};
+use sqlx::SqlitePool;
+
+/// The prefix of every rig token (a user's token starts `cpl_`).
+pub const PREFIX: &str = "cpr_";
+/// Longest bearer secret looked up (a token is 47 characters).
+const MAX_SECRET: usize = 128;
+
+/// A rig token as admins see it (never its secret).
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct RigToken {
+    pub id: i64,
+    pub rig: String,
+    pub created_at: String,
+    pub last_used_at: Option<String>,
+    pub revoked_at: Option<String>,
+}
+
+fn sha256_hex(s: &str) -> String {
+    hex::encode(Sha256::digest(s.as_bytes()))
+}
+
+/// Store a new token for `rig`: (row id, secret). The secret is shown once.
+pub async fn issue(db: &SqlitePool, rig: &str) -> ApiResult<(i64, String)> {
+    crate::lab::accounts::users::validate_name("name", rig)?;
+    if rig == "virtual" {
+        return Err(ApiError::validation(
+            "name",
+            "`virtual` is the simulator's target",
+        ));
+    }
+    let mut b = [0u8; 32];
+    rand::thread_rng().fill_bytes(&mut b);
+    let secret = format!(
+        "{PREFIX}{}",
+        base64::engine::general_purpose::URL_SAFE_NO_PAD.encode(b)
+    );
+    let id =
+        sqlx::query("INSERT INTO rig_tokens (rig, secret_sha256, created_at) VALUES (?, ?, ?)")
+            .bind(rig)
+            .bind(sha256_hex(&secret))
+            .bind(db::now())
+            .execute(db)
+            .await?
+            .last_insert_rowid();
+    Ok((id, secret))
+}
+
+/// The live token with this secret: (token id, rig name); its last use is noted.
+pub async fn authenticate(db: &SqlitePool, secret: &str) -> ApiResult<Option<(i64, String)>> {
+    if secret.len() > MAX_SECRET || !secret.starts_with(PREFIX) {
+        return Ok(None);
+    }
+    let row: Option<(i64, String)> = sqlx::query_as(
+        "SELECT id, rig FROM rig_tokens WHERE secret_sha256 = ? AND revoked_at IS NULL",
+    )
+    .bind(sha256_hex(secret))
+    .fetch_optional(db)
+    .await?;
+    if let Some((id, _)) = &row {
+        sqlx::query("UPDATE rig_tokens SET last_used_at = ? WHERE id = ?")
+            .bind(db::now())
+            .bind(id)
+            .execute(db)
+            .await?;
+    }
+    Ok(row)
+}
+
+/// Whether token `id` is still live (checked on every heartbeat of its link).
+pub async fn is_live(db: &SqlitePool, id: i64) -> ApiResult<bool> {
+    let n: i64 =
+        sqlx::query_scalar("SELECT COUNT(*) FROM rig_tokens WHERE id = ? AND revoked_at IS NULL")
+            .bind(id)
+            .fetch_one(db)
+            .await?;
+    Ok(n > 0)
+}
+
+/// Every token, newest first.
+pub async fn list(db: &SqlitePool) -> ApiResult<Vec<RigToken>> {
+    type Row = (i64, String, String, Option<String>, Option<String>);
+    let rows: Vec<Row> = sqlx::query_as(
+        "SELECT id, rig, created_at, last_used_at, revoked_at FROM rig_tokens ORDER BY id DESC LIMIT 1000",
+    )
+    .fetch_all(db)
+    .await?;
+    Ok(rows
+        .into_iter()
+        .map(|(id, rig, created_at, last_used_at, revoked_at)| RigToken {
+            id,
+            rig,
+            created_at,
+            last_used_at,
+            revoked_at,
+        })
+        .collect())
+}
+
+/// Revoke token `id` (again is fine); the token as it now is.
+pub async fn revoke(db: &SqlitePool, id: i64) -> ApiResult<RigToken> {
+    sqlx::query("UPDATE rig_tokens SET revoked_at = ? WHERE id = ? AND revoked_at IS NULL")
+        .bind(db::now())
+        .bind(id)
+        .execute(db)
+        .await?;
+    list(db)
+        .await?
+        .into_iter()
+        .find(|t| t.id == id)
+        .ok_or_else(|| ApiError::not_found("rig token"))
+}
+
+/// The names of the rigs that have a live token (served by agents).
+pub async fn rigs_with_tokens(db: &SqlitePool) -> ApiResult<Vec<String>> {
+    Ok(sqlx::query_scalar(
+        "SELECT DISTINCT rig FROM rig_tokens WHERE revoked_at IS NULL ORDER BY rig",
+    )
+    .fetch_all(db)
+    .await?)
+}
