@@ -101,10 +101,12 @@ async fn run_job(lab: &Lab, rig: &Arc<RigRuntime>, id: i64) -> ApiResult<()> {
         .take_driver()
         .ok_or_else(|| ApiError::internal("the rig's driver is in use"))?;
     let (exp2, live2) = (exp.clone(), live.clone());
-    let (driver, samples, end) =
-        tokio::task::spawn_blocking(move || drive(driver, &exp2, &live2, &cancel))
-            .await
-            .map_err(ApiError::internal)?;
+    let (driver, samples, end) = tokio::task::spawn_blocking(move || {
+        let silence = driver.silence_limit();
+        drive(driver, &exp2, &live2, &cancel, silence)
+    })
+    .await
+    .map_err(ApiError::internal)?;
     rig.put_driver(driver);
     let mut rec = Recording::with_capacity(exp.sidecar(), samples.len(), true);
     for s in &samples {
@@ -170,11 +172,14 @@ async fn run_job(lab: &Lab, rig: &Arc<RigRuntime>, id: i64) -> ApiResult<()> {
 }
 
 /// The blocking side: poll the loop until the run ends, publishing 100 Hz frames.
+/// A loop silent for `silence` is offline (a parameter so that tests need not wait
+/// the real limit).
 fn drive(
     mut d: Box<dyn RigDriver>,
     exp: &Experiment,
     live: &LiveJob,
     cancel: &AtomicBool,
+    silence: Duration,
 ) -> (Box<dyn RigDriver>, Vec<Sample>, RunEnd) {
     if let Err(e) = d.start(exp) {
         return (
@@ -189,7 +194,6 @@ fn drive(
     let mut samples: Vec<Sample> = Vec::with_capacity(exp.samples());
     let mut buf = Vec::with_capacity(1024);
     let mut last_progress = Instant::now();
-    let silence_limit = d.silence_limit();
     let mut aborting = false;
     let end = loop {
         std::thread::sleep(POLL);
@@ -229,11 +233,11 @@ fn drive(
             }
             None => {}
         }
-        if last_progress.elapsed() > silence_limit {
+        if last_progress.elapsed() > silence {
             d.abort();
             break RunEnd::Offline(format!(
                 "the rig's loop stopped reporting for {} s",
-                silence_limit.as_secs()
+                silence.as_secs_f64()
             ));
         }
     };
@@ -246,7 +250,7 @@ mod tests {
 
     /// A loop that accepts a run, then never reports again (a hung or unplugged rig).
     struct Silent {
-        aborted: bool,
+        aborted: Arc<AtomicBool>,
     }
 
     impl RigDriver for Silent {
@@ -254,7 +258,7 @@ mod tests {
             Ok(())
         }
         fn abort(&mut self) {
-            self.aborted = true;
+            self.aborted.store(true, Ordering::Release);
         }
         fn feed_watchdog(&mut self) {}
         fn drain_samples(&mut self, _out: &mut Vec<Sample>) {}
@@ -274,15 +278,23 @@ mod tests {
         );
         let live = crate::lab::live::LiveRegistry::default().open(1);
         let cancel = AtomicBool::new(false);
+        let aborted = Arc::new(AtomicBool::new(false));
+        let silence = Duration::from_millis(50);
         let t0 = Instant::now();
-        let (_, samples, end) = drive(Box::new(Silent { aborted: false }), &exp, &live, &cancel);
+        let silent = Box::new(Silent {
+            aborted: aborted.clone(),
+        });
+        let (_, samples, end) = drive(silent, &exp, &live, &cancel, silence);
         assert!(samples.is_empty());
-        assert!(matches!(end, RunEnd::Offline(_)));
-        // Declared offline after the silence limit, long before the run's 10 s.
-        let waited = t0.elapsed();
+        match end {
+            RunEnd::Offline(e) => assert!(e.contains("stopped reporting"), "{e}"),
+            _ => panic!("a silent loop must end the run offline"),
+        }
         assert!(
-            waited >= Duration::from_secs(2) && waited < Duration::from_secs(9),
-            "{waited:?}"
+            aborted.load(Ordering::Acquire),
+            "the silent loop was not aborted"
         );
+        // Not before the silence limit: a loop that is merely slow is not offline.
+        assert!(t0.elapsed() >= silence, "{:?}", t0.elapsed());
     }
 }
