@@ -35,6 +35,8 @@ pub struct Args {
     /// The rig's model (TOML or JSON), declared to the server; the paper's by default.
     #[arg(long, value_name = "FILE")]
     pub rig_params: Option<PathBuf>,
+    #[command(flatten)]
+    pub serial_timing: rt_rig::SerialTiming,
     /// Where recordings wait for the server's acknowledgement.
     #[arg(long, value_name = "DIR", default_value = "cartpole-agent")]
     pub state_dir: PathBuf,
@@ -61,7 +63,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let (rig, backend) = match &args.serial {
         Some(dev) => (
-            RtRig::serial(dev, &params, loop_cfg)
+            args.serial_timing
+                .config(dev)
+                .and_then(|cfg| RtRig::serial(cfg, &params, loop_cfg))
                 .map_err(|e| anyhow::anyhow!("--serial {dev}: {e}"))?,
             "serial",
         ),

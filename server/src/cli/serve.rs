@@ -27,6 +27,8 @@ pub struct Args {
     /// A real rig on a serial device, `NAME=/dev/ttyX` (repeatable).
     #[arg(long = "rig-serial", value_name = "NAME=DEVICE")]
     pub rig_serial: Vec<String>,
+    #[command(flatten)]
+    pub serial: rt_rig::SerialTiming,
     /// Parameters file (TOML or JSON) of the rigs' model; the paper's by default.
     #[arg(long, value_name = "FILE")]
     pub rig_params: Option<PathBuf>,
@@ -79,8 +81,16 @@ fn sim_driver(name: &str, params: &RigParams, effects: Effects) -> Box<dyn RigDr
 }
 
 /// A serial rig: open the board, start the loop, home. `None` (offline) on failure.
-fn serial_driver(name: &str, device: &str, params: &RigParams) -> Option<Box<dyn RigDriver>> {
-    match RtRig::serial(device, params, rt_rig::loop_config()) {
+fn serial_driver(
+    name: &str,
+    device: &str,
+    timing: &rt_rig::SerialTiming,
+    params: &RigParams,
+) -> Option<Box<dyn RigDriver>> {
+    let rig = timing
+        .config(device)
+        .and_then(|cfg| RtRig::serial(cfg, params, rt_rig::loop_config()));
+    match rig {
         Ok(rig) => Some(Box::new(rig)),
         Err(e) => {
             tracing::error!("rig {name} on {device}: {e}; the rig is offline");
@@ -121,7 +131,7 @@ fn rig_specs(args: &Args, params: &RigParams) -> anyhow::Result<Vec<RigSpec>> {
             device: Some(dev.to_string()),
             params_file: params_file.clone(),
             params: params.clone(),
-            driver: serial_driver(name, dev, params),
+            driver: serial_driver(name, dev, &args.serial, params),
             link: None,
         });
     }

@@ -2,8 +2,10 @@
 //! the tests of every module run in one process and share the harness in `common`).
 //! Each test starts the real `cartpole-lab` binary on its own database and port.
 
+mod agent_support;
 mod common;
 
+mod agent_serial;
 mod api_access;
 mod api_disturbance;
 mod api_live;

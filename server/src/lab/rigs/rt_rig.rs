@@ -26,6 +26,39 @@ pub fn supervisor() -> SupervisorConfig {
     }
 }
 
+/// The serial link's timing: how long to wait for the board's answer (us) and
+/// the board's own watchdog (ms), which must be longer. A real board answers within
+/// microseconds (the default 1 ms); an emulated one on a loaded machine may need
+/// tens of milliseconds.
+#[derive(Debug, Clone, Copy, clap::Args)]
+pub struct SerialTiming {
+    /// How long to wait for the board's answer before asking again (us).
+    #[arg(long = "serial-reply-timeout-us", default_value_t = 1000)]
+    pub reply_timeout_us: u32,
+    /// The board's watchdog (ms): with no valid frame for this long it zeroes the
+    /// output.
+    #[arg(long = "board-watchdog-ms", default_value_t = 50)]
+    pub board_watchdog_ms: u16,
+}
+
+impl SerialTiming {
+    /// The serial configuration for `device`.
+    pub fn config(&self, device: &str) -> Result<SerialConfig, String> {
+        if u64::from(self.board_watchdog_ms) * 1000 <= u64::from(self.reply_timeout_us) {
+            return Err(format!(
+                "--board-watchdog-ms ({} ms) must be longer than --serial-reply-timeout-us ({} us)",
+                self.board_watchdog_ms, self.reply_timeout_us
+            ));
+        }
+        Ok(SerialConfig {
+            path: device.to_string(),
+            reply_timeout_us: self.reply_timeout_us,
+            board_watchdog_ms: self.board_watchdog_ms,
+            ..SerialConfig::default()
+        })
+    }
+}
+
 /// The loop's settings in the server process: real-time priority if the system
 /// grants it, but no `mlockall` (it would pin the whole server's memory).
 pub fn loop_config() -> LoopConfig {
@@ -74,13 +107,13 @@ impl RtRig {
         )
     }
 
-    /// The loop on the interface board at `device`, homed if the board needs it
+    /// The loop on the interface board `serial.path`, homed if the board needs it
     /// (blocking, a few seconds).
-    pub fn serial(device: &str, params: &RigParams, cfg: LoopConfig) -> Result<Self, String> {
-        let serial = SerialConfig {
-            path: device.to_string(),
-            ..SerialConfig::default()
-        };
+    pub fn serial(
+        serial: SerialConfig,
+        params: &RigParams,
+        cfg: LoopConfig,
+    ) -> Result<Self, String> {
         let daq = SerialDaq::open(serial, params).map_err(|e| e.to_string())?;
         let mut rig = Self::spawn_with(Box::new(daq), params.clone(), cfg)?;
         rig.home_if_needed()?;

@@ -29,15 +29,15 @@ pub struct Server {
 impl Server {
     /// Start a server on `dir/lab.db`, on a free loopback port.
     pub fn start(dir: &Path, extra: &[&str]) -> Self {
+        Self::start_at(dir, "127.0.0.1:0", extra)
+    }
+
+    /// Start a server on `dir/lab.db` listening on `bind` (a restart where clients
+    /// dial the same address).
+    pub fn start_at(dir: &Path, bind: &str, extra: &[&str]) -> Self {
         let db = dir.join("lab.db");
         let mut child = Command::new(BIN)
-            .args([
-                "serve",
-                "--bind",
-                "127.0.0.1:0",
-                "--web-dir",
-                "/nonexistent",
-            ])
+            .args(["serve", "--bind", bind, "--web-dir", "/nonexistent"])
             .arg("--db")
             .arg(&db)
             .args(extra)
