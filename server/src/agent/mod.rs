@@ -53,6 +53,8 @@ struct HeldRun {
     sent: Option<usize>,
     end: Option<RunEnd>,
     end_sent: bool,
+    /// The server let go of it while it ran: dropped once over.
+    forgotten: bool,
 }
 
 /// The agent's state across links.
@@ -97,6 +99,7 @@ impl Agent {
                     sent: None,
                     end: Some(h.end),
                     end_sent: false,
+                    forgotten: false,
                 },
             );
         }
@@ -176,8 +179,8 @@ impl Agent {
             proto::VERSION.to_string().parse().expect("digits"),
         );
         let mut config = WebSocketConfig::default();
-        config.max_message_size = Some(proto::MAX_BINARY + 64);
-        config.max_frame_size = Some(proto::MAX_BINARY + 64);
+        config.max_message_size = Some(proto::MAX_MESSAGE);
+        config.max_frame_size = Some(proto::MAX_MESSAGE);
         let fut = tokio_tungstenite::connect_async_with_config(req, Some(config), true);
         match tokio::time::timeout(CONNECT_TIMEOUT, fut).await {
             Err(_) => Err(LinkEnd::Lost("connecting timed out".into())),
@@ -332,6 +335,7 @@ impl Agent {
                         sent: Some(0),
                         end: None,
                         end_sent: false,
+                        forgotten: false,
                     },
                 );
                 let cmd = Command::Start {
@@ -357,9 +361,11 @@ impl Agent {
                 None
             }
             ServerMsg::Ack { run } | ServerMsg::Forget { run } => {
-                if let Some(h) = self.held.get(&run) {
+                if let Some(h) = self.held.get_mut(&run) {
                     if h.end.is_none() {
-                        // The server gave up on a run still going: stop it.
+                        // The server gave up on a run still going: stop it, and
+                        // tell the server when it is over (the rig is free then).
+                        h.forgotten = true;
                         let _ = self.commands.send(Command::Abort { run });
                         return None;
                     }
@@ -391,12 +397,18 @@ impl Agent {
                 }
                 None
             }
-            Event::Finished { run, end } => {
-                if let Some(h) = self.held.get_mut(&run) {
-                    h.end = Some(end);
+            Event::Finished { run, end } => match self.held.get_mut(&run) {
+                Some(h) if h.forgotten => {
+                    self.held.remove(&run);
+                    self.store.remove(run);
+                    Some(AgentMsg::Finished { run, end })
                 }
-                None
-            }
+                Some(h) => {
+                    h.end = Some(end);
+                    None
+                }
+                None => None,
+            },
         };
         if let (Some(m), Some(ws)) = (msg, ws) {
             let _ = ws.send(Message::Text(proto::text(&m).into())).await;

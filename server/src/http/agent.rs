@@ -83,8 +83,8 @@ pub async fn connect(
         .or_else(|| peer.map(|Extension(ConnectInfo(a))| a.to_string()))
         .unwrap_or_else(|| "unknown".into());
     Ok(ws
-        .max_message_size(proto::MAX_BINARY + 64)
-        .max_frame_size(proto::MAX_BINARY + 64)
+        .max_message_size(proto::MAX_MESSAGE)
+        .max_frame_size(proto::MAX_MESSAGE)
         .on_upgrade(move |socket| async move {
             serve(st, socket, token_id, rig, link, peer).await;
         }))

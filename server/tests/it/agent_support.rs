@@ -72,8 +72,13 @@ impl Logged {
 
     /// Wait until a line contains `pat`.
     pub async fn wait_for(&self, pat: &str, timeout: Duration) {
+        self.wait_count(pat, 1, timeout).await
+    }
+
+    /// Wait until `n` lines contain `pat`.
+    pub async fn wait_count(&self, pat: &str, n: usize, timeout: Duration) {
         let t0 = Instant::now();
-        while self.count(pat) == 0 {
+        while self.count(pat) < n {
             assert!(
                 t0.elapsed() < timeout,
                 "no `{pat}` within {timeout:?}:\n{}",

@@ -5,6 +5,7 @@
 mod agent_support;
 mod common;
 
+mod agent_faults;
 mod agent_serial;
 mod api_access;
 mod api_disturbance;

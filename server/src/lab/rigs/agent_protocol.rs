@@ -29,6 +29,10 @@ pub const SAMPLE_BYTES: usize = 7 * 8;
 pub const BATCH_HEADER: usize = 1 + 8 + 8 + 2;
 /// Largest binary frame either side accepts (bytes).
 pub const MAX_BINARY: usize = BATCH_HEADER + MAX_BATCH * SAMPLE_BYTES;
+/// Largest WebSocket message either side takes: a text over [`MAX_TEXT`] (and
+/// under this) is refused with an error, a larger message closes the link.
+pub const MAX_MESSAGE: usize = MAX_TEXT + 1024;
+const _: () = assert!(MAX_BINARY < MAX_MESSAGE);
 /// The binary frame's kind byte for a sample batch.
 pub const KIND_SAMPLES: u8 = 1;
 /// How often the server pings (and so how often the agent hears from it).

@@ -107,6 +107,9 @@ struct State {
     ended: Option<u64>,
     /// Runs stored or given up while the agent was away: acknowledged on its return.
     settled: VecDeque<u64>,
+    /// A run the agent is still running that this server does not know (it began
+    /// before a restart): the rig is busy until the agent says it is over.
+    foreign: Option<u64>,
     scratch: Vec<Sample>,
 }
 
@@ -186,7 +189,11 @@ impl AgentLink {
         let now = Instant::now();
         let current = st.run.as_ref().map(|r| r.run);
         let mut holds_current = false;
+        st.foreign = None;
         for p in &hello.pending {
+            if Some(p.run) != current && p.end.is_none() {
+                st.foreign = Some(p.run);
+            }
             if Some(p.run) == current {
                 holds_current = true;
                 if let Some(r) = st.run.as_mut() {
@@ -348,7 +355,12 @@ impl AgentLink {
                         r.started = true;
                         r.end = Some(end);
                     }
-                    None => Self::send(st, &ServerMsg::Forget { run }),
+                    None => {
+                        if st.foreign == Some(run) {
+                            st.foreign = None;
+                        }
+                        Self::send(st, &ServerMsg::Forget { run });
+                    }
                 }
             }
             AgentMsg::Error { reason } => {
@@ -454,9 +466,12 @@ impl RigDriver for RemoteRig {
         // Wait for the agent's word: started, refused, or the link gone.
         let deadline = now + START_TIMEOUT;
         loop {
-            let r = st.run.as_ref().filter(|r| r.run == run);
-            match r {
-                Some(r) if r.started => return Ok(()),
+            match st.run.as_mut().filter(|r| r.run == run) {
+                Some(r) if r.started => {
+                    // The agent's clock for the run starts now.
+                    r.planned_end = Instant::now() + Duration::from_secs_f64(exp.duration_s);
+                    return Ok(());
+                }
                 Some(Run {
                     refused: Some(why), ..
                 }) => {
@@ -544,7 +559,7 @@ impl RigDriver for RemoteRig {
 
     fn is_ready(&self) -> bool {
         let st = self.link.lock();
-        st.conn.is_some() && st.run.is_none()
+        st.conn.is_some() && st.run.is_none() && st.foreign.is_none()
     }
 
     fn stored(&mut self) {
