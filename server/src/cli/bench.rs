@@ -37,6 +37,10 @@ pub enum What {
     /// The server at a semester's size: every list endpoint, the gradebook, logins
     /// at once, a recording download, queued virtual jobs' memory, storage.
     Scale(super::bench_scale::Args),
+    /// Rigs on other machines: simulated rig agents running jobs back to back, with
+    /// WebSocket viewers: frames per viewer, agent-to-viewer latency, loop overruns,
+    /// the server's CPU and memory.
+    Agents(super::bench_agents::Args),
     /// Convergence of the fixed-step integrator against a 10x finer run.
     Convergence {
         #[arg(long)]
@@ -84,6 +88,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         } => bench_sim(json, duration, batch),
         What::Convergence { json } => convergence(json),
         What::Scale(a) => super::bench_scale::run(a),
+        What::Agents(a) => super::bench_agents::run(a),
     }
 }
 
