@@ -9,12 +9,10 @@ use crate::http::state::AppState;
 use crate::lab::accounts::passwords::PasswordPool;
 use crate::lab::accounts::tokens::TokenPolicy;
 use crate::lab::rigs::driver::{EmulatedRig, RigDriver};
-use crate::lab::rigs::rt_rig::RtRig;
+use crate::lab::rigs::rt_rig::{self, RtRig};
 use crate::lab::rigs::{RigSpec, Rigs};
 use crate::lab::Config;
 use anyhow::Context;
-use rt_loop::daq::serial::{SerialConfig, SerialDaq};
-use rt_loop::daq::sim::SimDaq;
 use rt_loop::effects::Effects;
 use rt_loop::RigParams;
 use std::io::Write;
@@ -32,6 +30,8 @@ pub struct Args {
     /// A real rig on a serial device, `NAME=/dev/ttyX` (repeatable).
     #[arg(long = "rig-serial", value_name = "NAME=DEVICE")]
     pub rig_serial: Vec<String>,
+    #[command(flatten)]
+    pub serial: rt_rig::SerialTiming,
     /// Parameters file (TOML or JSON) of the rigs' model; the paper's by default.
     #[arg(long, value_name = "FILE")]
     pub rig_params: Option<PathBuf>,
@@ -91,10 +91,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// rig if the loop cannot start here.
 /// `effects` is the concealed physics of its plant (`--sim-effect`).
 fn sim_driver(name: &str, params: &RigParams, effects: Effects) -> Box<dyn RigDriver> {
-    match RtRig::spawn(
-        Box::new(SimDaq::new(params.clone(), effects)),
-        params.clone(),
-    ) {
+    match RtRig::simulated(params, effects, rt_rig::loop_config()) {
         Ok(r) => Box::new(r),
         Err(e) => {
             tracing::warn!(
@@ -106,16 +103,16 @@ fn sim_driver(name: &str, params: &RigParams, effects: Effects) -> Box<dyn RigDr
 }
 
 /// A serial rig: open the board, start the loop, home. `None` (offline) on failure.
-fn serial_driver(name: &str, device: &str, params: &RigParams) -> Option<Box<dyn RigDriver>> {
-    let cfg = SerialConfig {
-        path: device.to_string(),
-        ..SerialConfig::default()
-    };
-    let result = SerialDaq::open(cfg, params)
-        .map_err(|e| e.to_string())
-        .and_then(|daq| RtRig::spawn(Box::new(daq), params.clone()))
-        .and_then(|mut rig| rig.home_if_needed().map(|()| rig));
-    match result {
+fn serial_driver(
+    name: &str,
+    device: &str,
+    timing: &rt_rig::SerialTiming,
+    params: &RigParams,
+) -> Option<Box<dyn RigDriver>> {
+    let rig = timing
+        .config(device)
+        .and_then(|cfg| RtRig::serial(cfg, params, rt_rig::loop_config()));
+    match rig {
         Ok(rig) => Some(Box::new(rig)),
         Err(e) => {
             tracing::error!("rig {name} on {device}: {e}; the rig is offline");
@@ -138,6 +135,7 @@ fn rig_specs(args: &Args, params: &RigParams) -> anyhow::Result<Vec<RigSpec>> {
             device: None,
             params_file: params_file.clone(),
             params: params.clone(),
+            link: None,
         });
     }
     for s in &args.rig_serial {
@@ -155,7 +153,8 @@ fn rig_specs(args: &Args, params: &RigParams) -> anyhow::Result<Vec<RigSpec>> {
             device: Some(dev.to_string()),
             params_file: params_file.clone(),
             params: params.clone(),
-            driver: serial_driver(name, dev, params),
+            driver: serial_driver(name, dev, &args.serial, params),
+            link: None,
         });
     }
     Ok(specs)
@@ -180,6 +179,9 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         let (a, p) = (args.clone(), params.clone());
         tokio::task::spawn_blocking(move || rig_specs(&a, &p)).await??
     };
+    let mut specs = specs;
+    let local: Vec<String> = specs.iter().map(|s| s.name.clone()).collect();
+    specs.extend(crate::lab::rigs::remote_specs(&pool, &local).await?);
     let rigs = Rigs::register(&pool, specs).await?;
     let public_origin = args
         .public_url

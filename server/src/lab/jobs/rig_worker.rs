@@ -16,22 +16,25 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// A rig whose loop delivers nothing for this long is offline.
-const SILENCE_LIMIT: Duration = Duration::from_secs(2);
 /// How often the worker polls the loop.
 const POLL: Duration = Duration::from_millis(10);
 
 /// Start the workers of every rig.
 pub fn spawn_all(lab: &Lab) {
     for rig in lab.rigs.all() {
-        let lab = lab.clone();
-        tokio::spawn(async move { work(lab, rig).await });
+        spawn(lab, rig);
     }
+}
+
+/// Start the worker of one rig (a rig added while the server runs).
+pub fn spawn(lab: &Lab, rig: Arc<RigRuntime>) {
+    let lab = lab.clone();
+    tokio::spawn(async move { work(lab, rig).await });
 }
 
 async fn work(lab: Lab, rig: Arc<RigRuntime>) {
     loop {
-        if !rig.is_offline() {
+        if !rig.is_offline() && rig.driver_ready() {
             match queue::next_eligible(&lab.db, &rig.name).await {
                 Ok(Some(id)) => match store::mark_running(&lab.db, id).await {
                     Ok(true) => {
@@ -82,8 +85,9 @@ async fn run_job(lab: &Lab, rig: &Arc<RigRuntime>, id: i64) -> ApiResult<()> {
     let configuration: Configuration = job.configuration.parse().map_err(ApiError::internal)?;
     let reference =
         serde_json::from_value(job.request()?["reference"].clone()).map_err(ApiError::internal)?;
+    let params = rig.params();
     let exp = experiment::build(
-        &rig.params,
+        &params,
         configuration,
         job.gains()?,
         reference,
@@ -97,10 +101,12 @@ async fn run_job(lab: &Lab, rig: &Arc<RigRuntime>, id: i64) -> ApiResult<()> {
         .take_driver()
         .ok_or_else(|| ApiError::internal("the rig's driver is in use"))?;
     let (exp2, live2) = (exp.clone(), live.clone());
-    let (driver, samples, end) =
-        tokio::task::spawn_blocking(move || drive(driver, &exp2, &live2, &cancel, SILENCE_LIMIT))
-            .await
-            .map_err(ApiError::internal)?;
+    let (driver, samples, end) = tokio::task::spawn_blocking(move || {
+        let silence = driver.silence_limit();
+        drive(driver, &exp2, &live2, &cancel, silence)
+    })
+    .await
+    .map_err(ApiError::internal)?;
     rig.put_driver(driver);
     let mut rec = Recording::with_capacity(exp.sidecar(), samples.len(), true);
     for s in &samples {
@@ -117,7 +123,7 @@ async fn run_job(lab: &Lab, rig: &Arc<RigRuntime>, id: i64) -> ApiResult<()> {
         }
     }
     let has_rec = !rec.is_empty();
-    let m = has_rec.then(|| metrics::compute(&rec, configuration, rig.params.force_limit_n, 0));
+    let m = has_rec.then(|| metrics::compute(&rec, configuration, params.force_limit_n, 0));
     let base = serde_json::json!({"backend": "rig", "rig": rig.name});
     let with_loop = |loop_t: &serde_json::Value| {
         let mut t = base.clone();
@@ -155,8 +161,13 @@ async fn run_job(lab: &Lab, rig: &Arc<RigRuntime>, id: i64) -> ApiResult<()> {
     super::finish(lab, id, out).await?;
     lab.live.close(id);
     rig.end();
-    rig.set_status(&lab.db, if offline { "offline" } else { "idle" }, None)
-        .await;
+    let ready = rig.driver_stored();
+    rig.set_status(
+        &lab.db,
+        if offline || !ready { "offline" } else { "idle" },
+        None,
+    )
+    .await;
     Ok(())
 }
 

@@ -5,7 +5,10 @@
 use super::driver::Stopped;
 use super::driver::{DriverEvent, RigDriver, Sample};
 use crate::lab::limits::{FALL_LIMIT_RAD, MAX_DURATION_S, SOFT_LIMIT_M};
+use rt_loop::daq::serial::{SerialConfig, SerialDaq};
+use rt_loop::daq::sim::SimDaq;
 use rt_loop::daq::Daq;
+use rt_loop::effects::Effects;
 use rt_loop::rt::{
     HomingConfig, LoopConfig, RigEvent, RigHandle, RunSpec, StopReason, SupervisorConfig,
 };
@@ -20,6 +23,39 @@ pub fn supervisor() -> SupervisorConfig {
         fall_limit_rad: FALL_LIMIT_RAD,
         max_run_s: MAX_DURATION_S + 5.0,
         ..SupervisorConfig::default()
+    }
+}
+
+/// The serial link's timing: how long to wait for the board's answer (us) and
+/// the board's own watchdog (ms), which must be longer. A real board answers within
+/// microseconds (the default 1 ms); an emulated one on a loaded machine may need
+/// tens of milliseconds.
+#[derive(Debug, Clone, Copy, clap::Args)]
+pub struct SerialTiming {
+    /// How long to wait for the board's answer before asking again (us).
+    #[arg(long = "serial-reply-timeout-us", default_value_t = 1000)]
+    pub reply_timeout_us: u32,
+    /// The board's watchdog (ms): with no valid frame for this long it zeroes the
+    /// output.
+    #[arg(long = "board-watchdog-ms", default_value_t = 50)]
+    pub board_watchdog_ms: u16,
+}
+
+impl SerialTiming {
+    /// The serial configuration for `device`.
+    pub fn config(&self, device: &str) -> Result<SerialConfig, String> {
+        if u64::from(self.board_watchdog_ms) * 1000 <= u64::from(self.reply_timeout_us) {
+            return Err(format!(
+                "--board-watchdog-ms ({} ms) must be longer than --serial-reply-timeout-us ({} us)",
+                self.board_watchdog_ms, self.reply_timeout_us
+            ));
+        }
+        Ok(SerialConfig {
+            path: device.to_string(),
+            reply_timeout_us: self.reply_timeout_us,
+            board_watchdog_ms: self.board_watchdog_ms,
+            ..SerialConfig::default()
+        })
     }
 }
 
@@ -41,12 +77,61 @@ pub struct RtRig {
 impl RtRig {
     /// Start the loop on `daq`.
     pub fn spawn(daq: Box<dyn Daq>, params: RigParams) -> Result<Self, String> {
-        let handle = RigHandle::spawn(daq, params, loop_config()).map_err(|e| e.to_string())?;
+        Self::spawn_with(daq, params, loop_config())
+    }
+
+    /// Start the loop on `daq` with these settings.
+    pub fn spawn_with(
+        daq: Box<dyn Daq>,
+        params: RigParams,
+        cfg: LoopConfig,
+    ) -> Result<Self, String> {
+        let handle = RigHandle::spawn(daq, params, cfg).map_err(|e| e.to_string())?;
         Ok(Self {
             handle,
             buf: Vec::with_capacity(4096),
             run: None,
         })
+    }
+
+    /// The loop on the simulated DAQ, its plant the model plus `effects`.
+    pub fn simulated(
+        params: &RigParams,
+        effects: Effects,
+        cfg: LoopConfig,
+    ) -> Result<Self, String> {
+        Self::spawn_with(
+            Box::new(SimDaq::new(params.clone(), effects)),
+            params.clone(),
+            cfg,
+        )
+    }
+
+    /// The loop on the interface board `serial.path`, homed if the board needs it
+    /// (blocking, a few seconds).
+    pub fn serial(
+        serial: SerialConfig,
+        params: &RigParams,
+        cfg: LoopConfig,
+    ) -> Result<Self, String> {
+        let daq = SerialDaq::open(serial, params).map_err(|e| e.to_string())?;
+        let mut rig = Self::spawn_with(Box::new(daq), params.clone(), cfg)?;
+        rig.home_if_needed()?;
+        Ok(rig)
+    }
+
+    /// Start a run under the supervisor `sup` (the agent's: the stricter of the
+    /// server's limits and its own).
+    pub fn start_with(&mut self, exp: &Experiment, sup: SupervisorConfig) -> Result<(), String> {
+        let id = self
+            .handle
+            .start(RunSpec {
+                experiment: exp.clone(),
+                supervisor: sup,
+            })
+            .map_err(|e| e.to_string())?;
+        self.run = Some(id);
+        Ok(())
     }
 
     /// Find the track's zero on the limit switch if the rig needs it (blocking, a
@@ -84,15 +169,7 @@ impl RtRig {
 
 impl RigDriver for RtRig {
     fn start(&mut self, exp: &Experiment) -> Result<(), String> {
-        let id = self
-            .handle
-            .start(RunSpec {
-                experiment: exp.clone(),
-                supervisor: supervisor(),
-            })
-            .map_err(|e| e.to_string())?;
-        self.run = Some(id);
-        Ok(())
+        self.start_with(exp, supervisor())
     }
 
     fn abort(&mut self) {
