@@ -9,6 +9,7 @@ pub mod design;
 pub mod diagnose;
 pub mod grade;
 pub mod identify;
+pub mod lti;
 pub mod rig_emulator;
 pub mod rt_bench;
 pub mod serve;
@@ -49,6 +50,8 @@ pub enum Command {
     Diagnose(diagnose::Args),
     /// Identify a rig's parameters from identification experiments.
     Identify(identify::Args),
+    /// LTI 1.3: register an LMS, list them, rotate the tool's key.
+    Lti(lti::Args),
 }
 
 /// Parse the command line and run it; errors are printed, never panicked.
@@ -65,6 +68,7 @@ pub fn main() -> ExitCode {
         Command::Grade(a) => grade::run(a),
         Command::Diagnose(a) => diagnose::run(a),
         Command::Identify(a) => identify::run(a),
+        Command::Lti(a) => lti::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

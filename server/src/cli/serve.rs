@@ -168,6 +168,7 @@ async fn serve(args: Args) -> anyhow::Result<()> {
     crate::lab::jobs::rig_worker::spawn_all(&state.lab);
     crate::lab::jobs::runner::resume_virtual(&state.lab).await?;
     crate::http::grading::resume_grading(&state).await?;
+    crate::lab::lti::spawn_workers(&state.lab);
     // Recordings stored before the column codec are rewritten in the background:
     // readers take either codec meanwhile.
     let db = state.db.clone();

@@ -476,7 +476,10 @@ async fn grade_attempt(st: &AppState, attempt_id: i64, first: bool) -> ApiResult
             }
         }
     }
-    gdb::insert_grade(&st.db, attempt_id, g, first).await?;
+    if gdb::insert_grade(&st.db, attempt_id, g, first).await? {
+        st.events
+            .attempt_graded(events::AttemptGraded { attempt_id });
+    }
     Ok(())
 }
 
@@ -583,6 +586,17 @@ async fn gradebook_json(
     Query(q): Query<PolicyQuery>,
 ) -> ApiResult<Json<Value>> {
     let (a, policy, rows) = gradebook_rows(&st, &user, id, &q).await?;
+    // Each row with its LMS passback state, where the assignment is linked to one.
+    let passback = crate::lab::lti::ags::states(&st.db, a.id).await?;
+    let rows: Vec<Value> = rows
+        .into_iter()
+        .map(|r| {
+            let p = passback.get(&r.student_id).cloned();
+            let mut v = json!(r);
+            v["passback"] = json!(p);
+            v
+        })
+        .collect();
     Ok(Json(json!({
         "assignment_id": a.id, "title": a.spec.title, "version": a.version,
         "gradebook": policy.as_str(), "rows": rows,

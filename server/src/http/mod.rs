@@ -10,6 +10,7 @@ pub mod extract;
 pub mod grading;
 pub mod jobs;
 pub mod live;
+pub mod lti;
 pub mod openapi;
 pub mod page;
 pub mod rigs;
@@ -88,6 +89,7 @@ pub fn extra_routes() -> Router<AppState> {
     Router::new()
         .merge(grading::routes())
         .merge(diagnosis::routes())
+        .merge(lti::routes())
 }
 
 async fn api_not_found() -> crate::lab::error::ApiError {

@@ -51,6 +51,10 @@ use utoipa::{Modify, OpenApi};
         crate::http::grading::gradebook_csv,
         crate::http::grading::student_grades,
         crate::http::grading::student_grades_csv,
+        crate::http::lti::session,
+        crate::http::lti::add_platform,
+        crate::http::lti::list_platforms,
+        crate::http::lti::roster_sync,
     )
 )]
 pub struct ApiDoc;

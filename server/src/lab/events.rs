@@ -16,16 +16,25 @@ pub struct JobEnded {
     pub status: JobStatus,
 }
 
+/// An attempt got a grade (its grade row is committed): LTI grade passback waits
+/// for these.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AttemptGraded {
+    pub attempt_id: i64,
+}
+
 /// The lab's event channels.
 #[derive(Clone)]
 pub struct Events {
     job_ended: broadcast::Sender<JobEnded>,
+    attempt_graded: broadcast::Sender<AttemptGraded>,
 }
 
 impl Default for Events {
     fn default() -> Self {
         Self {
             job_ended: broadcast::channel(CAPACITY).0,
+            attempt_graded: broadcast::channel(CAPACITY).0,
         }
     }
 }
@@ -40,6 +49,16 @@ impl Events {
     /// so an end between the two is not missed.
     pub fn subscribe_job_ends(&self) -> broadcast::Receiver<JobEnded> {
         self.job_ended.subscribe()
+    }
+
+    /// Tell the listeners that an attempt was graded (nobody listening is fine).
+    pub fn attempt_graded(&self, e: AttemptGraded) {
+        let _ = self.attempt_graded.send(e);
+    }
+
+    /// Receive the gradings from now on.
+    pub fn subscribe_attempts_graded(&self) -> broadcast::Receiver<AttemptGraded> {
+        self.attempt_graded.subscribe()
     }
 }
 

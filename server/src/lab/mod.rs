@@ -11,6 +11,7 @@ pub mod job_status;
 pub mod jobs;
 pub mod limits;
 pub mod live;
+pub mod lti;
 pub mod rigs;
 
 use live::LiveRegistry;
@@ -59,6 +60,8 @@ pub struct Lab {
     pub virtual_pool: Arc<Semaphore>,
     /// Job ends, for the grader and for whoever waits on a job.
     pub events: events::Events,
+    /// LTI's HTTP client, key-set and token caches, passback wake-up.
+    pub lti: Arc<lti::Lti>,
 }
 
 impl Lab {
@@ -71,6 +74,7 @@ impl Lab {
             rigs: Arc::new(rigs),
             virtual_pool: Arc::new(Semaphore::new(workers)),
             events: events::Events::default(),
+            lti: Arc::default(),
         }
     }
 }

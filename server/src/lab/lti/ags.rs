@@ -1,0 +1,342 @@
+//! Grade passback (LTI AGS 2.0, section 3.4 "Score publish service"). When an
+//! attempt is graded, the student's counting score under the assignment's rule
+//! (best or last, `grading::gradebook::counting`) is written to `lti_scores` for
+//! every LMS link of the assignment that has a line item, before anything is
+//! sent: a score is never only in memory. A worker posts the due scores to
+//! `{lineitem}/scores` with a service token, and on failure tries again after
+//! 1 s, 2 s, 4 s, ... up to [`MAX_BACKOFF`], for as long as the LMS stays down.
+//! Only an answer that no retry can change (4xx other than 401, 408 and 429)
+//! marks a score `failed`, with the LMS's reason; the gradebook shows each
+//! score's state. At start, and whenever the worker fell behind the grading
+//! events, every linked score is recomputed and queued where it changed.
+
+use super::claims::SCOPE_SCORE;
+use super::platforms;
+use super::service_token::{self, ServiceError};
+use crate::db;
+use crate::lab::error::{ApiError, ApiResult};
+use crate::lab::grading::gradebook;
+use crate::lab::grading::store as gdb;
+use crate::lab::Lab;
+use serde::Serialize;
+use serde_json::json;
+use sqlx::SqlitePool;
+use std::collections::HashMap;
+use std::time::Duration;
+
+/// The longest wait between two tries of one score.
+pub const MAX_BACKOFF: Duration = Duration::from_secs(600);
+/// Scores sent per round.
+const BATCH: i64 = 20;
+
+/// The wait after the `tries`-th failure: 1 s doubling, at most [`MAX_BACKOFF`].
+pub fn backoff(tries: i64) -> Duration {
+    let doublings = tries.clamp(1, 20) - 1;
+    Duration::from_secs(1u64 << doublings).min(MAX_BACKOFF)
+}
+
+/// The counting grade of a student in an assignment: (total, attempt, job).
+async fn counting(
+    db: &SqlitePool,
+    assignment: i64,
+    student: i64,
+) -> ApiResult<Option<(gdb::AssignmentRow, f64, i64, Option<i64>)>> {
+    let Some(a) = gdb::get(db, assignment).await? else {
+        return Ok(None);
+    };
+    let attempts = gdb::gradebook_attempts(db, assignment, Some(student)).await?;
+    let refs: Vec<&gradebook::GradedAttempt> = attempts.iter().collect();
+    Ok(gradebook::counting(&refs, a.policy).and_then(|c| {
+        let total = c.total?;
+        Some((a, total, c.number, c.job_id))
+    }))
+}
+
+/// Queue the student's counting score on each LMS link of the assignment; true
+/// if any score changed.
+pub async fn queue(db: &SqlitePool, assignment: i64, student: i64) -> ApiResult<bool> {
+    let links: Vec<(i64, String)> = sqlx::query_as(
+        "SELECT l.id, l.lab_url FROM lti_links l
+         JOIN lti_users u ON u.platform_id = l.platform_id AND u.user_id = ?2
+         WHERE l.assignment_id = ?1 AND l.lineitem_url IS NOT NULL",
+    )
+    .bind(assignment)
+    .bind(student)
+    .fetch_all(db)
+    .await?;
+    if links.is_empty() {
+        return Ok(false);
+    }
+    let Some((a, total, number, job)) = counting(db, assignment, student).await? else {
+        return Ok(false);
+    };
+    let mut changed = false;
+    for (link, lab_url) in links {
+        let run = job
+            .map(|j| format!(": {lab_url}/#/jobs/{j}"))
+            .unwrap_or_default();
+        let comment = format!(
+            "{}: {total:.1} / 100, attempt {number} ({} attempt counts){run}",
+            a.spec.title,
+            a.policy.as_str()
+        );
+        let now = db::now();
+        let n = sqlx::query(
+            "INSERT INTO lti_scores (link_id, user_id, score_given, score_maximum, comment, timestamp, state, tries, next_try_at)
+             VALUES (?1, ?2, ?3, 100, ?4, ?5, 'pending', 0, ?5)
+             ON CONFLICT (link_id, user_id) DO UPDATE SET score_given = ?3, comment = ?4,
+               timestamp = ?5, state = 'pending', tries = 0, next_try_at = ?5, last_error = NULL
+             WHERE lti_scores.score_given != ?3 OR lti_scores.comment != ?4",
+        )
+        .bind(link)
+        .bind(student)
+        .bind(total)
+        .bind(comment)
+        .bind(now)
+        .execute(db)
+        .await?
+        .rows_affected();
+        changed |= n > 0;
+    }
+    Ok(changed)
+}
+
+/// Queue the score of a graded attempt.
+pub async fn queue_attempt(db: &SqlitePool, attempt_id: i64) -> ApiResult<bool> {
+    let row: Option<(i64, i64)> =
+        sqlx::query_as("SELECT assignment_id, student_id FROM attempts WHERE id = ?")
+            .bind(attempt_id)
+            .fetch_optional(db)
+            .await?;
+    match row {
+        Some((a, s)) => queue(db, a, s).await,
+        None => Ok(false),
+    }
+}
+
+/// Every linked student's score recomputed and queued where it changed.
+pub async fn catch_up(db: &SqlitePool) -> ApiResult<usize> {
+    let pairs: Vec<(i64, i64)> = sqlx::query_as(
+        "SELECT DISTINCT l.assignment_id, u.user_id FROM lti_links l
+         JOIN lti_users u ON u.platform_id = l.platform_id
+         JOIN course_members m ON m.course_id = l.course_id AND m.user_id = u.user_id
+         WHERE l.assignment_id IS NOT NULL AND l.lineitem_url IS NOT NULL",
+    )
+    .fetch_all(db)
+    .await?;
+    let mut n = 0;
+    for (a, s) in pairs {
+        n += usize::from(queue(db, a, s).await?);
+    }
+    Ok(n)
+}
+
+#[derive(sqlx::FromRow)]
+struct Due {
+    id: i64,
+    score_given: f64,
+    score_maximum: f64,
+    comment: String,
+    timestamp: String,
+    tries: i64,
+    lineitem_url: String,
+    platform_id: i64,
+    sub: String,
+}
+
+/// `{lineitem}/scores`, the query kept (AGS 2.0 3.4: the scores URL is the line
+/// item's with `/scores` appended to its path).
+pub fn scores_url(lineitem: &str) -> Result<String, String> {
+    let mut u = url::Url::parse(lineitem).map_err(|e| format!("the line item URL: {e}"))?;
+    let path = format!("{}/scores", u.path().trim_end_matches('/'));
+    u.set_path(&path);
+    Ok(u.into())
+}
+
+async fn send(lab: &Lab, d: &Due) -> Result<(), ServiceError> {
+    let platform = platforms::get(&lab.db, d.platform_id)
+        .await
+        .map_err(|e| ServiceError::transient(e.to_string()))?
+        .ok_or_else(|| ServiceError::permanent("the LMS is no longer registered"))?;
+    let token = service_token::token(&lab.lti, &lab.db, &platform, &[SCOPE_SCORE]).await?;
+    let url = scores_url(&d.lineitem_url).map_err(ServiceError::permanent)?;
+    let body = json!({
+        "userId": d.sub, "scoreGiven": d.score_given, "scoreMaximum": d.score_maximum,
+        "comment": d.comment, "timestamp": d.timestamp,
+        "activityProgress": "Completed", "gradingProgress": "FullyGraded",
+    });
+    let resp = lab
+        .lti
+        .http
+        .post(&url)
+        .bearer_auth(token)
+        .header("Content-Type", "application/vnd.ims.lis.v1.score+json")
+        .body(body.to_string())
+        .send()
+        .await
+        .map_err(|e| ServiceError::transient(format!("posting the score: {e}")))?;
+    let status = resp.status();
+    if status.is_success() {
+        return Ok(());
+    }
+    if status.as_u16() == 401 {
+        lab.lti.tokens.forget(platform.id);
+    }
+    let text = resp.text().await.unwrap_or_default();
+    Err(ServiceError::from_status(
+        "posting the score",
+        status,
+        &text,
+    ))
+}
+
+/// Send the due scores; the time until the next one is due.
+pub async fn run_due(lab: &Lab) -> ApiResult<Option<Duration>> {
+    let due: Vec<Due> = sqlx::query_as(
+        "SELECT s.id, s.score_given, s.score_maximum, s.comment, s.timestamp, s.tries,
+                l.lineitem_url, l.platform_id, u.sub
+         FROM lti_scores s JOIN lti_links l ON l.id = s.link_id
+         JOIN lti_users u ON u.user_id = s.user_id AND u.platform_id = l.platform_id
+         WHERE s.state = 'pending' AND s.next_try_at <= ? AND l.lineitem_url IS NOT NULL
+         ORDER BY s.next_try_at LIMIT ?",
+    )
+    .bind(db::now())
+    .bind(BATCH)
+    .fetch_all(&lab.db)
+    .await?;
+    for d in &due {
+        let outcome = send(lab, d).await;
+        // Each update names the score's timestamp: a newer score queued while this
+        // one was in flight stays pending.
+        let q = match &outcome {
+            Ok(()) => sqlx::query(
+                "UPDATE lti_scores SET state = 'sent', sent_at = ?1, last_error = ?4, tries = tries + 1
+                 WHERE id = ?2 AND timestamp = ?3",
+            )
+            .bind(db::now()),
+            Err(e) if e.retry => {
+                let next = time::OffsetDateTime::now_utc()
+                    + time::Duration::try_from(backoff(d.tries + 1)).unwrap_or(time::Duration::MINUTE);
+                sqlx::query(
+                    "UPDATE lti_scores SET tries = tries + 1, next_try_at = ?1, last_error = ?4
+                     WHERE id = ?2 AND timestamp = ?3",
+                )
+                .bind(db::fmt_time(next))
+            }
+            Err(_) => sqlx::query(
+                "UPDATE lti_scores SET state = 'failed', tries = tries + 1, next_try_at = ?1, last_error = ?4
+                 WHERE id = ?2 AND timestamp = ?3",
+            )
+            .bind(db::now()),
+        };
+        let err = outcome.as_ref().err().map(|e| e.reason.clone());
+        if let Some(e) = &err {
+            tracing::warn!("LTI score {}: {e}", d.id);
+        }
+        q.bind(d.id)
+            .bind(&d.timestamp)
+            .bind(err)
+            .execute(&lab.db)
+            .await?;
+    }
+    let next: Option<String> =
+        sqlx::query_scalar("SELECT MIN(next_try_at) FROM lti_scores WHERE state = 'pending'")
+            .fetch_one(&lab.db)
+            .await?;
+    Ok(next.and_then(|t| db::parse_time(&t)).map(|t| {
+        let left = t - time::OffsetDateTime::now_utc();
+        Duration::try_from(left).unwrap_or(Duration::ZERO)
+    }))
+}
+
+/// The passback worker and the grading-event listener.
+pub fn spawn_worker(lab: Lab) {
+    let listener = lab.clone();
+    let mut graded = lab.events.subscribe_attempts_graded();
+    tokio::spawn(async move {
+        if let Err(e) = catch_up(&listener.db).await {
+            tracing::error!("LTI passback catch-up: {e}");
+        }
+        listener.lti.passback.notify_one();
+        loop {
+            use tokio::sync::broadcast::error::RecvError;
+            let r = match graded.recv().await {
+                Ok(e) => queue_attempt(&listener.db, e.attempt_id).await,
+                Err(RecvError::Lagged(_)) => catch_up(&listener.db).await.map(|n| n > 0),
+                Err(RecvError::Closed) => return,
+            };
+            match r {
+                Ok(true) => listener.lti.passback.notify_one(),
+                Ok(false) => {}
+                Err(e) => tracing::error!("LTI passback: queueing a score: {e}"),
+            }
+        }
+    });
+    tokio::spawn(async move {
+        loop {
+            let wait = match run_due(&lab).await {
+                Ok(next) => next
+                    .unwrap_or(Duration::from_secs(60))
+                    .min(Duration::from_secs(60)),
+                Err(e) => {
+                    tracing::error!("LTI passback: {e}");
+                    Duration::from_secs(30)
+                }
+            };
+            tokio::select! {
+                _ = lab.lti.passback.notified() => {}
+                _ = tokio::time::sleep(wait) => {}
+            }
+        }
+    });
+}
+
+/// A score's passback as the gradebook shows it.
+#[derive(Debug, Clone, Serialize, sqlx::FromRow)]
+pub struct Passback {
+    #[serde(skip)]
+    pub user_id: i64,
+    /// `pending` (queued or retrying), `sent`, or `failed` (the LMS refused it).
+    pub state: String,
+    pub score: f64,
+    pub tries: i64,
+    pub last_error: Option<String>,
+    /// When the next try is due (a pending score only).
+    pub next_try_at: Option<String>,
+    pub sent_at: Option<String>,
+}
+
+/// The passback state of each student's score in an assignment (by student id).
+pub async fn states(db: &SqlitePool, assignment: i64) -> ApiResult<HashMap<i64, Passback>> {
+    let rows: Vec<Passback> = sqlx::query_as(
+        "SELECT s.user_id, s.state, s.score_given AS score, s.tries, s.last_error,
+                CASE WHEN s.state = 'pending' THEN s.next_try_at END AS next_try_at, s.sent_at
+         FROM lti_scores s JOIN lti_links l ON l.id = s.link_id WHERE l.assignment_id = ?
+         ORDER BY s.timestamp",
+    )
+    .bind(assignment)
+    .fetch_all(db)
+    .await
+    .map_err(ApiError::from)?;
+    Ok(rows.into_iter().map(|p| (p.user_id, p)).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn backoff_doubles_to_its_cap() {
+        assert_eq!(backoff(1), Duration::from_secs(1));
+        assert_eq!(backoff(4), Duration::from_secs(8));
+        assert_eq!(backoff(40), MAX_BACKOFF);
+    }
+
+    #[test]
+    fn the_scores_url_extends_the_line_items_path() {
+        assert_eq!(
+            scores_url("https://lms.example/ags/c1/lineitems/7?type=x").unwrap(),
+            "https://lms.example/ags/c1/lineitems/7/scores?type=x"
+        );
+    }
+}
