@@ -82,7 +82,7 @@ class State:
         self.launches = {}  # lti_message_hint -> what to launch
         self.lineitems = {}  # id -> line item
         self.scores = []  # scores received (accepted)
-        self.score_attempts = 0  # score posts seen, accepted or not
+        self.refused_while_down = 0  # service calls answered 503
         self.items = []  # deep-linking content items accepted
         self.rosters = {}  # context id -> members
         self.down = False
@@ -267,6 +267,14 @@ class Nrps(NamesRoleProvisioningService):
         return Context(id=self.ctx, label=self.ctx, title=f"Control engineering ({self.ctx})")
 
 
+def refuse_if_down():
+    """True (and counted) while the services are down."""
+    with S.lock:
+        if S.down:
+            S.refused_while_down += 1
+        return S.down
+
+
 app = FastAPI()
 
 
@@ -317,7 +325,7 @@ def jwks():
 
 @app.post("/token")
 async def token(request: Request):
-    if S.down:
+    if refuse_if_down():
         return JSONResponse({"error": "temporarily_unavailable"}, 503)
     form = dict(await request.form())
     try:
@@ -336,9 +344,7 @@ async def lineitems(ctx: str, request: Request):
 
 @app.post("/ags/{ctx}/lineitems/{n}/scores")
 async def scores(ctx: str, n: str, request: Request):
-    with S.lock:
-        S.score_attempts += 1
-    if S.down:
+    if refuse_if_down():
         return JSONResponse({"error": "service unavailable"}, 503)
     req = lti_request(request, await request.body())
     svc = Ags(req, platform(), f"{S.base}/ags/{ctx}/lineitems", f"{S.base}/ags/{ctx}/lineitems/{n}")
@@ -347,7 +353,7 @@ async def scores(ctx: str, n: str, request: Request):
 
 @app.get("/nrps/{ctx}/memberships")
 async def memberships(ctx: str, request: Request):
-    if S.down:
+    if refuse_if_down():
         return JSONResponse({"error": "service unavailable"}, 503)
     req = lti_request(request, b"")
     svc = Nrps(req, platform(), f"{S.base}/nrps/{ctx}/memberships", ctx)
@@ -405,7 +411,7 @@ def admin_state():
     with S.lock:
         return {
             "scores": S.scores,
-            "score_attempts": S.score_attempts,
+            "refused_while_down": S.refused_while_down,
             "items": S.items,
             "lineitems": list(S.lineitems.values()),
         }
@@ -420,6 +426,7 @@ def main():
     sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     sock.bind(("127.0.0.1", a.port))
+    sock.listen(128)
     port = sock.getsockname()[1]
     # `localhost`, not 127.0.0.1: the LMS and the lab are then different sites, as
     # in production, and the lab's cookies in the LMS's iframe are third-party.

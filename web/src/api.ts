@@ -68,8 +68,40 @@ function parseBody(text: string): unknown {
   }
 }
 
+// A launch from an LMS (docs/lti.md) signs in with a bearer token rather than the
+// session cookie: inside the LMS's iframe the lab's cookie is a third-party one,
+// which browsers no longer send. The page keeps the token for this tab only
+// (sessionStorage, partitioned under the LMS's site); a bearer token is never
+// sent by the browser on its own, so it needs no CSRF defence.
+const BEARER_KEY = "cartpole_lti_bearer";
+
+function storedBearer(): string | null {
+  try {
+    return sessionStorage.getItem(BEARER_KEY);
+  } catch {
+    return null;
+  }
+}
+
+let bearer: string | null = storedBearer();
+
+/** Use (or with `null`, forget) the bearer token of an LMS launch. */
+export function setBearer(token: string | null): void {
+  bearer = token;
+  try {
+    if (token) sessionStorage.setItem(BEARER_KEY, token);
+    else sessionStorage.removeItem(BEARER_KEY);
+  } catch {
+    // Storage refused (a sandboxed frame): the token lives in memory only.
+  }
+}
+
+function authHeaders(): Record<string, string> {
+  return bearer ? { Authorization: `Bearer ${bearer}` } : {};
+}
+
 export async function api<T = unknown>(method: string, path: string, body?: unknown, opts: CallOptions = {}): Promise<T> {
-  const headers: Record<string, string> = { Accept: "application/json", ...opts.headers };
+  const headers: Record<string, string> = { Accept: "application/json", ...authHeaders(), ...opts.headers };
   const init: RequestInit = { method, credentials: "same-origin", headers };
   if (opts.text !== undefined) {
     init.body = opts.text;
@@ -104,7 +136,7 @@ export async function apiPage<T>(path: string, after?: number | null): Promise<P
   const url = after == null ? path : `${path}${path.includes("?") ? "&" : "?"}after=${after}`;
   let res: Response;
   try {
-    res = await fetch(url, { credentials: "same-origin", headers: { Accept: "application/json" } });
+    res = await fetch(url, { credentials: "same-origin", headers: { Accept: "application/json", ...authHeaders() } });
   } catch {
     throw new ApiError(0, "The lab server cannot be reached. Check your connection and try again.");
   }
@@ -131,7 +163,7 @@ export async function allPages<T>(path: string, maxPages = 50): Promise<T[]> {
 }
 
 export async function apiText(path: string): Promise<string> {
-  const res = await fetch(path, { credentials: "same-origin" });
+  const res = await fetch(path, { credentials: "same-origin", headers: authHeaders() });
   if (!res.ok) {
     const { message, body } = errorMessage(res.status, parseBody(await res.text()));
     throw new ApiError(res.status, message, body);

@@ -108,6 +108,27 @@ export interface GradebookRow {
   version: number | null;
   graded_at: string | null;
   recording: string | null;
+  /** The score's passback to the LMS, when the assignment is a link in one (docs/lti.md). */
+  passback?: Passback | null;
+}
+
+/** Where a score is on its way to the LMS gradebook (AGS). */
+export interface Passback {
+  /** `pending` (queued or retrying), `sent`, or `failed` (the LMS refused it). */
+  state: "pending" | "sent" | "failed";
+  score: number;
+  tries: number;
+  last_error: string | null;
+  next_try_at: string | null;
+  sent_at: string | null;
+}
+
+/** The passback state in words, for the gradebook's LMS column. */
+export function passbackText(p: Passback | null | undefined): string {
+  if (!p) return "—";
+  if (p.state === "sent") return `sent ${p.score.toFixed(1)}`;
+  if (p.state === "failed") return `refused: ${p.last_error ?? "by the LMS"}`;
+  return p.tries > 0 ? `retrying (${p.tries} tries; ${p.last_error ?? ""})` : "queued";
 }
 
 export function assignmentName(a: Assignment): string {

@@ -3,7 +3,7 @@
 // reload without any server-side routing.
 
 import "./style.css";
-import { api, ApiError, type User } from "./api";
+import { api, ApiError, setBearer, type User } from "./api";
 import { h, handler } from "./ui";
 import { loginPage } from "./pages/login";
 import { dashboardPage } from "./pages/dashboard";
@@ -84,6 +84,7 @@ function nav(m: User | null): HTMLElement {
           class: "link",
           onclick: handler(async () => {
             await api("POST", "/api/logout").catch(() => undefined);
+            setBearer(null);
             me = null;
             location.hash = "#/login";
           }),
@@ -166,5 +167,28 @@ async function render(): Promise<void> {
   root.append(h("h1", {}, "Page not found"), h("p", {}, h("a", { href: "#/" }, "Back to the dashboard")));
 }
 
+/**
+ * A launch from an LMS lands with a one-time code in the address
+ * (`#/new?assignment=3&lti_code=...`): exchange it for a session token, then
+ * drop it from the address (and so from the history).
+ */
+async function ltiSignIn(): Promise<void> {
+  const raw = location.hash.replace(/^#/, "");
+  const [path, qs] = raw.split("?");
+  const query = new URLSearchParams(qs ?? "");
+  const code = query.get("lti_code");
+  if (!code) return;
+  query.delete("lti_code");
+  const rest = query.toString();
+  history.replaceState(null, "", `#${path || "/"}${rest ? `?${rest}` : ""}`);
+  try {
+    const s = await api<{ token: string; user: User }>("POST", "/api/lti/session", { code });
+    setBearer(s.token);
+    me = s.user;
+  } catch {
+    // A used or expired code: the page asks to log in, as without one.
+  }
+}
+
 window.addEventListener("hashchange", () => void render());
-void render();
+void ltiSignIn().then(() => render());

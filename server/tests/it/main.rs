@@ -19,6 +19,7 @@ mod grading_assignment;
 mod grading_cli;
 mod grading_metrics;
 mod grading_paper;
+mod lti;
 mod openapi_document;
 mod query_plans;
 mod scale_api;

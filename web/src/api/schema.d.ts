@@ -340,6 +340,58 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/api/lti/courses/{id}/roster-sync": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /** `POST /api/lti/courses/{id}/roster-sync`: read the LMS roster now. */
+        post: operations["roster_sync"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/lti/platforms": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /** `GET /api/lti/platforms` (admin) */
+        get: operations["list_platforms"];
+        put?: never;
+        /** `POST /api/lti/platforms` (admin): register an LMS. */
+        post: operations["add_platform"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/lti/session": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /** `POST /api/lti/session`: a launch's one-time code for a session token. */
+        post: operations["session"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/api/me": {
         parameters: {
             query?: never;
@@ -555,6 +607,21 @@ export interface components {
             /** @description An existing student's name. */
             user: string;
         };
+        /** @description A registration as given. */
+        NewPlatform: {
+            /** @description The platform's OIDC authorisation endpoint ("authentication request URL"). */
+            auth_url: string;
+            /** @description The client id the platform assigned to the lab (the `aud` of its id_tokens). */
+            client_id: string;
+            /** @description The deployment ids of the lab in this platform (at least one). */
+            deployment_ids: string[];
+            /** @description The platform's issuer (`iss` of its id_tokens), e.g. `https://moodle.example.edu`. */
+            issuer: string;
+            /** @description The platform's public key set (JWKS) URL. */
+            jwks_url: string;
+            /** @description The platform's OAuth 2 token endpoint (for AGS and NRPS). */
+            token_url: string;
+        };
         NewSlot: {
             /** Format: int64 */
             course_id?: number | null;
@@ -566,6 +633,18 @@ export interface components {
             name: string;
             password: string;
             role: components["schemas"]["Role"];
+        };
+        /** @description A registered platform. */
+        Platform: {
+            auth_url: string;
+            client_id: string;
+            created_at: string;
+            deployment_ids: string[];
+            /** Format: int64 */
+            id: number;
+            issuer: string;
+            jwks_url: string;
+            token_url: string;
         };
         RigPatch: {
             /** @description `true` brings an offline rig back (after someone looked at it). */
@@ -596,6 +675,15 @@ export interface components {
             created: string[];
             enrolled: string[];
         };
+        SessionRequest: {
+            /** @description The one-time code of the launch (in the page's address after `lti_code=`). */
+            code: string;
+        };
+        SessionResponse: {
+            /** @description A session token for `Authorization: Bearer` (kept by the page in memory). */
+            token: string;
+            user: components["schemas"]["User"];
+        };
         Slot: {
             booked_by?: string | null;
             /** Format: int64 */
@@ -606,6 +694,21 @@ export interface components {
             rig: string;
             start: string;
             student?: string | null;
+        };
+        /** @description What a sync did. */
+        SyncReport: {
+            /** Format: int64 */
+            course_id: number;
+            /** @description Lab accounts made for them. */
+            created: number;
+            /** @description Students enrolled by this sync (new to the course). */
+            enrolled: number;
+            /** @description Members the LMS listed. */
+            members: number;
+            /** @description Students who left the course (Inactive or Deleted in the LMS). */
+            removed: number;
+            /** @description Members skipped: no user_id, or no role the lab knows. */
+            skipped: number;
         };
         TokenRequest: {
             label?: string | null;
@@ -1403,6 +1506,143 @@ export interface operations {
         requestBody?: never;
         responses: {
             204: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+        };
+    };
+    roster_sync: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path: {
+                id: number;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["SyncReport"];
+                };
+            };
+            403: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+            /** @description the course is not linked to an LMS course */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+            /** @description the LMS did not answer */
+            502: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+        };
+    };
+    list_platforms: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Platform"][];
+                };
+            };
+            403: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+        };
+    };
+    add_platform: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["NewPlatform"];
+            };
+        };
+        responses: {
+            201: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Platform"];
+                };
+            };
+            403: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
+            };
+        };
+    };
+    session: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["SessionRequest"];
+            };
+        };
+        responses: {
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["SessionResponse"];
+                };
+            };
+            /** @description the code is unknown, used or expired */
+            401: {
                 headers: {
                     [name: string]: unknown;
                 };

@@ -3,7 +3,7 @@
 // for the learning management system.
 
 import { api } from "../api";
-import { assignmentName, loadAssignments, type GradebookRow } from "../assignments-api";
+import { assignmentName, loadAssignments, passbackText, type GradebookRow } from "../assignments-api";
 import type { Ctx } from "../main";
 import { field, fmt, fmtTime, h, select, showError, statusBox, table } from "../ui";
 
@@ -30,7 +30,7 @@ export async function gradebookPage(root: HTMLElement, ctx: Ctx): Promise<void> 
       box.replaceChildren(
         rows.length
           ? table(
-              ["Rank", "Student", "Total", "Attempt counted", "Attempts", "Criteria version", "Graded", "Run"],
+              ["Rank", "Student", "Total", "Attempt counted", "Attempts", "Criteria version", "Graded", "Run", "LMS"],
               rows.map((r) => [
                 r.rank === null ? "—" : String(r.rank),
                 r.student,
@@ -40,6 +40,7 @@ export async function gradebookPage(root: HTMLElement, ctx: Ctx): Promise<void> 
                 r.version === null ? "—" : String(r.version),
                 fmtTime(r.graded_at),
                 r.job_id ? h("a", { href: `#/jobs/${r.job_id}` }, `#${r.job_id}`) : "—",
+                passbackText(r.passback),
               ]),
               `${assignmentName(current())}: every student of the course, best first`,
             )
