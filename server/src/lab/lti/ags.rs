@@ -1,6 +1,6 @@
 //! Grade passback (LTI AGS 2.0, section 3.4 "Score publish service"). When an
 //! attempt is graded, the student's counting score under the assignment's rule
-//! (best or last, `grading::gradebook::counting`) is written to `lti_scores` for
+//! (best or last, `grading::store::gradebook_tallies`) is written to `lti_scores` for
 //! every LMS link of the assignment that has a line item, before anything is
 //! sent: a score is never only in memory. A worker posts the due scores to
 //! `{lineitem}/scores` with a service token, and on failure tries again after
@@ -15,7 +15,6 @@ use super::platforms;
 use super::service_token::{self, ServiceError};
 use crate::db;
 use crate::lab::error::{ApiError, ApiResult};
-use crate::lab::grading::gradebook;
 use crate::lab::grading::store as gdb;
 use crate::lab::Lab;
 use serde::Serialize;
@@ -35,7 +34,7 @@ pub fn backoff(tries: i64) -> Duration {
     Duration::from_secs(1u64 << doublings).min(MAX_BACKOFF)
 }
 
-/// The counting grade of a student in an assignment: (total, attempt, job).
+/// The counting grade of a student in an assignment: (assignment, total, attempt, job).
 async fn counting(
     db: &SqlitePool,
     assignment: i64,
@@ -44,12 +43,14 @@ async fn counting(
     let Some(a) = gdb::get(db, assignment).await? else {
         return Ok(None);
     };
-    let attempts = gdb::gradebook_attempts(db, assignment, Some(student)).await?;
-    let refs: Vec<&gradebook::GradedAttempt> = attempts.iter().collect();
-    Ok(gradebook::counting(&refs, a.policy).and_then(|c| {
-        let total = c.total?;
-        Some((a, total, c.number, c.job_id))
-    }))
+    let tally = gdb::gradebook_tallies(db, assignment, Some(student), a.policy).await?;
+    let Some(t) = tally.into_iter().next() else {
+        return Ok(None);
+    };
+    Ok(match (t.total, t.number) {
+        (Some(total), Some(number)) => Some((a, total, number, t.job_id)),
+        _ => None,
+    })
 }
 
 /// Queue the student's counting score on each LMS link of the assignment; true
