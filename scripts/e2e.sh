@@ -37,7 +37,12 @@ fi
 work=$(mktemp -d /tmp/cartpole-e2e.XXXXXX)
 db="$work/lab.db"
 server_pid=""
+lms_pid=""
 cleanup() {
+  if [ -n "$lms_pid" ] && kill -0 "$lms_pid" 2>/dev/null; then
+    kill "$lms_pid" 2>/dev/null || true
+    wait "$lms_pid" 2>/dev/null || true
+  fi
   if [ -n "$server_pid" ] && kill -0 "$server_pid" 2>/dev/null; then
     kill "$server_pid" 2>/dev/null || true
     wait "$server_pid" 2>/dev/null || true
@@ -66,11 +71,27 @@ for _ in $(seq 1 150); do
   sleep 0.2
 done
 
+# The test LMS for the LTI launch in an iframe (tests/e2e/lti.test.mjs): on
+# `localhost`, another site than the lab's 127.0.0.1; registered with the CLI.
+lms_py=$(tests/lti/venv.sh)
+"$lms_py" tests/lti/lms.py --tool "$url" >"$work/lms.out" 2>"$work/lms.log" &
+lms_pid=$!
+lms=""
+for _ in $(seq 1 150); do
+  lms=$(head -n 1 "$work/lms.out" 2>/dev/null | sed -n 's/^listening on //p')
+  [ -n "$lms" ] && break
+  kill -0 "$lms_pid" 2>/dev/null || { echo "e2e: the test LMS exited:" >&2; cat "$work/lms.log" >&2; exit 1; }
+  sleep 0.2
+done
+[ -n "$lms" ] || { echo "e2e: the test LMS did not start" >&2; exit 1; }
+"$bin" lti add-platform --db "$db" --issuer "$lms" --client-id cartpole-lab --deployment-id deployment-1 \
+  --auth-url "$lms/authorize" --token-url "$lms/token" --jwks-url "$lms/jwks" >/dev/null
+
 mkdir -p tests/e2e/screenshots
 status=0
 (
   cd tests/e2e
-  LAB_URL="$url" SCREENSHOTS="$root/tests/e2e/screenshots" node --test lab.test.mjs
+  LAB_URL="$url" LMS_URL="$lms" SCREENSHOTS="$root/tests/e2e/screenshots" node --test lab.test.mjs lti.test.mjs
 ) || status=$?
 if [ "$status" != 0 ]; then
   echo "e2e: FAILED; the server's log follows" >&2

@@ -6,6 +6,10 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 here=tests/lti
 venv=target/lti-venv
+mkdir -p target
+# Tests run in parallel: one makes the venv, the others wait for it.
+exec 9>target/lti-venv.lock
+flock 9
 if [ ! -x "$venv/bin/python" ] || [ ! -f "$venv/.installed" ] || [ "$here/requirements.txt" -nt "$venv/.installed" ]; then
   echo "lti: installing $(grep -v '^#' "$here/requirements.txt" | tr '\n' ' ')into $venv" >&2
   rm -rf "$venv"
