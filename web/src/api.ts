@@ -70,9 +70,10 @@ function parseBody(text: string): unknown {
 
 // A launch from an LMS (docs/lti.md) signs in with a bearer token rather than the
 // session cookie: inside the LMS's iframe the lab's cookie is a third-party one,
-// which browsers no longer send. The page keeps the token for this tab only
-// (sessionStorage, partitioned under the LMS's site); a bearer token is never
-// sent by the browser on its own, so it needs no CSRF defence.
+// which browsers no longer send. The page keeps the token in memory, and for the
+// tab in sessionStorage where the browser allows it (Chromium denies storage to a
+// third-party frame); a bearer token is never sent by the browser on its own, so
+// it needs no CSRF defence.
 const BEARER_KEY = "cartpole_lti_bearer";
 
 function storedBearer(): string | null {
