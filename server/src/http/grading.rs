@@ -219,6 +219,10 @@ async fn set_policy(
     }
     let b: PolicyBody = parse_json(&body)?;
     gdb::set_policy(&st.db, a.id, b.gradebook).await?;
+    // Another attempt may count now: the LMS gets the scores that changed.
+    if crate::lab::lti::ags::queue_assignment(&st.db, a.id).await? > 0 {
+        st.lti.passback.notify_one();
+    }
     let a = gdb::get(&st.db, a.id)
         .await?
         .ok_or_else(|| ApiError::internal("assignment vanished"))?;

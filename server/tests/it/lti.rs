@@ -437,6 +437,29 @@ async fn a_graded_score_reaches_the_lms_after_it_recovers() {
     assert!(w.lms.state().await["refused_while_down"].as_i64().unwrap() >= 2);
     assert!(w.lms.state().await["scores"].as_array().unwrap().is_empty());
 
+    // The tool's key rotates meanwhile: the LMS checks the next client assertion
+    // against the new key, and the old one stays published.
+    let out = Command::new(BIN)
+        .args(["lti", "rotate-key", "--db"])
+        .arg(&w.lab.db)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let new_kid = String::from_utf8(out.stdout).unwrap().trim().to_string();
+    let (_, jwks) = Api::anonymous(&w.lab).get("/lti/jwks").await;
+    let kids: Vec<&str> = jwks["keys"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|k| k["kid"].as_str().unwrap())
+        .collect();
+    assert_eq!(kids.len(), 2, "{jwks}");
+    assert_eq!(kids[0], new_kid, "the signing key is listed first");
+
     w.lms.set_down(false).await;
     let scores = until(Duration::from_secs(60), "the score at the LMS", || async {
         let s = w.lms.state().await["scores"].as_array().unwrap().clone();

@@ -115,21 +115,34 @@ pub async fn queue_attempt(db: &SqlitePool, attempt_id: i64) -> ApiResult<bool> 
     }
 }
 
-/// Every linked student's score recomputed and queued where it changed.
-pub async fn catch_up(db: &SqlitePool) -> ApiResult<usize> {
-    let pairs: Vec<(i64, i64)> = sqlx::query_as(
-        "SELECT DISTINCT l.assignment_id, u.user_id FROM lti_links l
-         JOIN lti_users u ON u.platform_id = l.platform_id
-         JOIN course_members m ON m.course_id = l.course_id AND m.user_id = u.user_id
-         WHERE l.assignment_id IS NOT NULL AND l.lineitem_url IS NOT NULL",
-    )
-    .fetch_all(db)
-    .await?;
+/// The linked (assignment, student) pairs: of one assignment, or all.
+const LINKED_SQL: &str = "SELECT DISTINCT l.assignment_id, u.user_id FROM lti_links l
+     JOIN lti_users u ON u.platform_id = l.platform_id
+     JOIN course_members m ON m.course_id = l.course_id AND m.user_id = u.user_id
+     WHERE l.assignment_id IS NOT NULL AND l.lineitem_url IS NOT NULL
+       AND (?1 IS NULL OR l.assignment_id = ?1)";
+
+/// Every linked student's score in one assignment recomputed and queued where it
+/// changed (its counting rule changed); how many changed.
+pub async fn queue_assignment(db: &SqlitePool, assignment: i64) -> ApiResult<usize> {
+    queue_pairs(db, Some(assignment)).await
+}
+
+async fn queue_pairs(db: &SqlitePool, assignment: Option<i64>) -> ApiResult<usize> {
+    let pairs: Vec<(i64, i64)> = sqlx::query_as(LINKED_SQL)
+        .bind(assignment)
+        .fetch_all(db)
+        .await?;
     let mut n = 0;
     for (a, s) in pairs {
         n += usize::from(queue(db, a, s).await?);
     }
     Ok(n)
+}
+
+/// Every linked student's score recomputed and queued where it changed.
+pub async fn catch_up(db: &SqlitePool) -> ApiResult<usize> {
+    queue_pairs(db, None).await
 }
 
 #[derive(sqlx::FromRow)]

@@ -24,6 +24,9 @@ pub const LEEWAY_S: u64 = 30;
 /// Longest parameter or token read.
 pub const MAX_PARAM: usize = 2048;
 pub const MAX_ID_TOKEN: usize = 64 * 1024;
+/// Logins in progress (and used ones not yet forgotten) kept at most: a flood of
+/// login initiations cannot grow the table without bound.
+pub const MAX_OPEN_LOGINS: i64 = 100_000;
 
 /// A parameter of a form or query, bounded; `Err` names it.
 pub fn param<'a>(
@@ -68,6 +71,16 @@ pub async fn begin_login(
         .bind(stale)
         .execute(db)
         .await?;
+    let open: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM lti_states")
+        .fetch_one(db)
+        .await?;
+    if open >= MAX_OPEN_LOGINS {
+        return Err(crate::lab::error::ApiError::new(
+            ::http::StatusCode::SERVICE_UNAVAILABLE,
+            "busy",
+            "too many logins in progress: try again in a few minutes",
+        ));
+    }
     sqlx::query(
         "INSERT INTO lti_states (state, nonce, platform_id, created_at) VALUES (?, ?, ?, ?)",
     )
