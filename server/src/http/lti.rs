@@ -25,14 +25,24 @@ use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
-/// The LTI routes, merged into the server's router by `http::extra_routes`.
-pub fn routes() -> Router<AppState> {
+/// The endpoints an LMS sends the browser to, merged by `http::router` outside
+/// the cross-site check and the JSON error rewrite: the LMS's site posts forms
+/// to them by design (OIDC `form_post`), they read no cookie, and each acts
+/// only on what its form carries (an id_token signed by the platform and bound
+/// to a single-use state; a single-use deep-linking ticket). Their refusals are
+/// HTML pages for the user inside the LMS.
+pub fn lms_routes() -> Router<AppState> {
     Router::new()
         .route("/lti/login", get(login_get).post(login_post))
         .route("/lti/launch", post(launch_post))
         .route("/lti/jwks", get(jwks))
         .route("/lti/config", get(config_page))
         .route("/lti/deep-link", post(deep_link_pick))
+}
+
+/// The LTI API, merged into the server's router by `http::extra_routes`.
+pub fn routes() -> Router<AppState> {
+    Router::new()
         .route("/api/lti/session", post(session))
         .route("/api/lti/platforms", post(add_platform).get(list_platforms))
         .route("/api/lti/courses/{id}/roster-sync", post(roster_sync))
@@ -80,12 +90,18 @@ fn origin_of(u: &str) -> Option<String> {
     Some(u.origin().ascii_serialization()).filter(|o| o != "null")
 }
 
+/// The lab's public origin: `--public-url`'s, else the one the LMS was given
+/// (the target link's), else the request's.
+fn lab_origin(st: &AppState, target: Option<&str>, headers: &HeaderMap) -> String {
+    st.config
+        .public_origin
+        .clone()
+        .or_else(|| target.and_then(origin_of))
+        .unwrap_or_else(|| origin(headers))
+}
+
 async fn login(st: &AppState, headers: &HeaderMap, p: HashMap<String, String>) -> Response {
-    // The lab's public address is the one the LMS was given: the target link's.
-    let base = p
-        .get("target_link_uri")
-        .and_then(|t| origin_of(t))
-        .unwrap_or_else(|| origin(headers));
+    let base = lab_origin(st, p.get("target_link_uri").map(String::as_str), headers);
     match launch::begin_login(&st.db, &p, &format!("{base}/lti/launch")).await {
         Ok(url) => match HeaderValue::from_str(&url) {
             Ok(v) => (StatusCode::FOUND, [(LOCATION, v)]).into_response(),
@@ -132,12 +148,7 @@ async fn launch_inner(
     p: &HashMap<String, String>,
 ) -> ApiResult<Response> {
     let v = launch::verify(&st.lti, &st.db, p).await?;
-    let base = v
-        .token
-        .target_link_uri
-        .as_deref()
-        .and_then(origin_of)
-        .unwrap_or_else(|| origin(headers));
+    let base = lab_origin(st, v.token.target_link_uri.as_deref(), headers);
     let landing = provision::apply(&st.db, &v, &base).await?;
     if v.deep_linking {
         let ticket = deep_linking::begin(&st.db, &v, landing.course_id, &base).await?;
@@ -186,8 +197,8 @@ async fn jwks(State(st): State<AppState>) -> ApiResult<Response> {
 }
 
 /// `GET /lti/config`: what an LMS administrator enters, with this lab's URLs.
-async fn config_page(headers: HeaderMap) -> Response {
-    let base = origin(&headers);
+async fn config_page(State(st): State<AppState>, headers: HeaderMap) -> Response {
+    let base = lab_origin(&st, None, &headers);
     let row = |k: &str, v: &str, id: &str| {
         format!(
             "<tr><th scope=\"row\">{}</th><td><code id=\"{id}\">{}</code></td></tr>",
