@@ -10,6 +10,7 @@ pub mod design;
 pub mod diagnose;
 pub mod grade;
 pub mod identify;
+pub mod lti;
 pub mod rig;
 pub mod rig_agent;
 pub mod rig_emulator;
@@ -56,6 +57,8 @@ pub enum Command {
     Rig(rig::Args),
     /// Serve a rig on this machine to a lab server elsewhere (dials out over WebSocket).
     RigAgent(rig_agent::Args),
+    /// LTI 1.3: register an LMS, list them, rotate the tool's key.
+    Lti(lti::Args),
 }
 
 /// Parse the command line and run it; errors are printed, never panicked.
@@ -74,6 +77,7 @@ pub fn main() -> ExitCode {
         Command::Identify(a) => identify::run(a),
         Command::Rig(a) => rig::run(a),
         Command::RigAgent(a) => rig_agent::run(a),
+        Command::Lti(a) => lti::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -304,7 +304,7 @@ pub struct RigTokenRequest {
 }
 
 /// `GET /api/rig-tokens` (admins)
-#[utoipa::path(get, path = "/api/rig-tokens", responses((status = 200, body = [RigToken])))]
+#[utoipa::path(get, path = "/api/rig-tokens", operation_id = "list_rig_tokens", responses((status = 200, body = [RigToken])))]
 pub async fn list_tokens(
     State(st): State<AppState>,
     user: CurrentUser,
@@ -314,7 +314,7 @@ pub async fn list_tokens(
 }
 
 /// `POST /api/rig-tokens` (admins): a token for a rig, shown once.
-#[utoipa::path(post, path = "/api/rig-tokens", request_body = RigTokenRequest,
+#[utoipa::path(post, path = "/api/rig-tokens", operation_id = "create_rig_token", request_body = RigTokenRequest,
     responses((status = 201, description = "`{id, rig, token}`")))]
 pub async fn create_token(
     State(st): State<AppState>,
@@ -345,7 +345,7 @@ pub async fn create_token(
 }
 
 /// `DELETE /api/rig-tokens/{id}` (admins): revoke; its agent is disconnected.
-#[utoipa::path(delete, path = "/api/rig-tokens/{id}", responses((status = 200, body = RigToken)))]
+#[utoipa::path(delete, path = "/api/rig-tokens/{id}", operation_id = "revoke_rig_token", responses((status = 200, body = RigToken)))]
 pub async fn revoke_token(
     State(st): State<AppState>,
     user: CurrentUser,

@@ -219,6 +219,10 @@ async fn set_policy(
     }
     let b: PolicyBody = parse_json(&body)?;
     gdb::set_policy(&st.db, a.id, b.gradebook).await?;
+    // Another attempt may count now: the LMS gets the scores that changed.
+    if crate::lab::lti::ags::queue_assignment(&st.db, a.id).await? > 0 {
+        st.lti.passback.notify_one();
+    }
     let a = gdb::get(&st.db, a.id)
         .await?
         .ok_or_else(|| ApiError::internal("assignment vanished"))?;
@@ -476,7 +480,10 @@ async fn grade_attempt(st: &AppState, attempt_id: i64, first: bool) -> ApiResult
             }
         }
     }
-    gdb::insert_grade(&st.db, attempt_id, g, first).await?;
+    if gdb::insert_grade(&st.db, attempt_id, g, first).await? {
+        st.events
+            .attempt_graded(events::AttemptGraded { attempt_id });
+    }
     Ok(())
 }
 
@@ -583,6 +590,17 @@ async fn gradebook_json(
     Query(q): Query<PolicyQuery>,
 ) -> ApiResult<Json<Value>> {
     let (a, policy, rows) = gradebook_rows(&st, &user, id, &q).await?;
+    // Each row with its LMS passback state, where the assignment is linked to one.
+    let passback = crate::lab::lti::ags::states(&st.db, a.id).await?;
+    let rows: Vec<Value> = rows
+        .into_iter()
+        .map(|r| {
+            let p = passback.get(&r.student_id).cloned();
+            let mut v = json!(r);
+            v["passback"] = json!(p);
+            v
+        })
+        .collect();
     Ok(Json(json!({
         "assignment_id": a.id, "title": a.spec.title, "version": a.version,
         "gradebook": policy.as_str(), "rows": rows,

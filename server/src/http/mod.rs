@@ -13,6 +13,7 @@ pub mod grading;
 pub mod jobs;
 pub mod json_errors;
 pub mod live;
+pub mod lti;
 pub mod openapi;
 pub mod page;
 pub mod rigs;
@@ -47,6 +48,9 @@ pub fn router(state: AppState) -> Router {
         .fallback_service(web(&web_dir))
         .layer(axum::middleware::from_fn_with_state(origins, csrf::check))
         .layer(axum::middleware::from_fn(json_errors::rewrite))
+        // What an LMS posts from its own site (LTI's login and launch): outside
+        // the cross-site check, each authenticated by what it carries (lti.rs).
+        .merge(lti::lms_routes())
         .layer(compression())
         .with_state(state)
 }
@@ -107,6 +111,7 @@ pub fn extra_routes() -> Router<AppState> {
         .merge(grading::routes())
         .merge(diagnosis::routes())
         .merge(agent::routes())
+        .merge(lti::routes())
 }
 
 async fn api_not_found() -> crate::lab::error::ApiError {

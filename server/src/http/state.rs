@@ -17,6 +17,8 @@ pub struct AppState {
     pub login_throttle: Arc<LoginThrottle>,
     /// Open live WebSocket connections per user.
     pub live_connections: Arc<LiveConnections>,
+    /// LTI's HTTP client, key-set and token caches, passback wake-up.
+    pub lti: Arc<crate::lab::lti::Lti>,
 }
 
 impl AppState {
@@ -29,6 +31,16 @@ impl AppState {
             lab,
             login_throttle: Arc::default(),
             live_connections: Arc::default(),
+            lti: Arc::default(),
+        }
+    }
+
+    /// The part of the lab that LTI's passback, roster sync and their workers use.
+    pub fn lti_service(&self) -> crate::lab::lti::Service {
+        crate::lab::lti::Service {
+            db: self.lab.db.clone(),
+            lti: self.lti.clone(),
+            events: self.lab.events.clone(),
         }
     }
 }

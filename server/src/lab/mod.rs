@@ -12,6 +12,7 @@ pub mod job_status;
 pub mod jobs;
 pub mod limits;
 pub mod live;
+pub mod lti;
 pub mod rigs;
 
 use live::LiveRegistry;

@@ -25,6 +25,7 @@ mod grading_metrics;
 mod grading_paper;
 mod layers;
 mod login_memory;
+mod lti;
 mod openapi_document;
 mod query_plans;
 mod scale_api;
