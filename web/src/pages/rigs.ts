@@ -22,10 +22,11 @@ export async function rigsPage(root: HTMLElement, ctx: Ctx): Promise<void> {
       box.replaceChildren(
         rigs.length
           ? table(
-              ["Rig", "Backend", "Status", "Waiting", "Running", "Slot now", "Open queue", ""],
+              ["Rig", "Backend", "Attached", "Status", "Waiting", "Running", "Slot now", "Open queue", ""],
               rigs.map((r) => [
                 r.name,
                 r.backend + (r.device ? ` (${r.device})` : ""),
+                attachment(r),
                 badge(r.status),
                 String(r.queued),
                 r.running_job ? h("a", { href: `#/jobs/${r.running_job}/live` }, `#${r.running_job}`) : "—",
@@ -62,4 +63,19 @@ export async function rigsPage(root: HTMLElement, ctx: Ctx): Promise<void> {
   });
   root.append(h("h1", {}, "Rigs"), box, status);
   await refresh();
+}
+
+/** Where a rig is attached: here, or a rig agent with its link's state, address,
+ * round-trip time and last heartbeat. */
+function attachment(r: Rig): HTMLElement | string {
+  const link = r.link;
+  if (r.attached !== "agent" || !link) return "here";
+  const parts: string[] = [];
+  if (link.peer) parts.push(`from ${link.peer}`);
+  if (link.rtt_ms != null) parts.push(`round trip ${link.rtt_ms.toFixed(1)} ms`);
+  if (link.last_heartbeat_age_s != null) parts.push(`heartbeat ${link.last_heartbeat_age_s.toFixed(0)} s ago`);
+  else if (link.last_heartbeat_at) parts.push(`last heartbeat ${fmtTime(link.last_heartbeat_at)}`);
+  if (link.state !== "connected" && link.disconnected_at) parts.push(`since ${fmtTime(link.disconnected_at)}`);
+  if (link.last_error) parts.push(link.last_error);
+  return h("span", { class: "attachment" }, "agent ", badge(link.state), parts.length ? ` ${parts.join(", ")}` : "");
 }
