@@ -7,6 +7,7 @@
 //! sample's time on the server's clock: the link, the worker and the fan-out), the
 //! agents' loop overruns, and the server's CPU and memory.
 
+use crate::http::ws_limits::MAX_CONNECTIONS_PER_USER;
 use anyhow::Context;
 use futures_util::StreamExt;
 use serde_json::{json, Value};
@@ -124,6 +125,25 @@ async fn bench(args: Args) -> anyhow::Result<()> {
         &db,
         Some("bench-password-1"),
     )?;
+    // Viewers sign in as admins (a spectator sees the frames of jobs it may see:
+    // its own, its students', or all for staff), a few to an account: the server
+    // allows a user only so many live connections at once.
+    let mut viewer_tokens = Vec::new();
+    for i in 0..args.viewers.div_ceil(MAX_CONNECTIONS_PER_USER) {
+        viewer_tokens.push(exe_output(
+            &[
+                "user",
+                "add",
+                "--role",
+                "admin",
+                "--name",
+                &format!("viewer-{i:03}"),
+                "--password-stdin",
+            ],
+            &db,
+            Some("bench-password-1"),
+        )?);
+    }
     let names: Vec<String> = (1..=args.agents).map(|i| format!("agent-{i:02}")).collect();
     let mut tokens = Vec::new();
     for n in &names {
@@ -211,12 +231,13 @@ async fn bench(args: Args) -> anyhow::Result<()> {
     for v in 0..args.viewers {
         let rig = names[v % names.len()].clone();
         let url = format!("ws://{addr}/api/rigs/{rig}/live");
-        let (lat, admin) = (latencies.clone(), admin.clone());
+        let lat = latencies.clone();
+        let token = viewer_tokens[v / MAX_CONNECTIONS_PER_USER].clone();
         viewers.push(tokio::spawn(async move {
             use tokio_tungstenite::tungstenite::client::IntoClientRequest;
             let mut req = url.into_client_request().ok()?;
             req.headers_mut()
-                .insert("authorization", format!("Bearer {admin}").parse().ok()?);
+                .insert("authorization", format!("Bearer {token}").parse().ok()?);
             let (mut ws, _) = tokio_tungstenite::connect_async(req).await.ok()?;
             let mut frames = 0u64;
             let mut mine = Vec::new();
@@ -337,11 +358,12 @@ async fn bench(args: Args) -> anyhow::Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        println!("| agents | viewers | jobs done | frames/viewer/s | latency p50 | latency p99 | overruns / periods | server CPU | server RSS |");
+        println!("| agents | viewers | jobs done | frames/viewer/s (least) | latency p50 | latency p99 | overruns / periods | server CPU | server RSS |");
         println!("|---|---|---|---|---|---|---|---|---|");
         println!(
-            "| {} | {} | {}/{} | {:.1} | {:.1} ms | {:.1} ms | {} / {} | {:.0} % of a core | {:.0} MB |",
+            "| {} | {} | {}/{} | {:.1} ({:.1}) | {:.1} ms | {:.1} ms | {} / {} | {:.0} % of a core | {:.0} MB |",
             args.agents, args.viewers, jobs_done, finished.len(), mean_frames / args.seconds,
+            frames.first().copied().unwrap_or(0) as f64 / args.seconds,
             percentile(&lat, 0.5), percentile(&lat, 0.99), overruns, periods, cpu * 100.0, peak
         );
     }
