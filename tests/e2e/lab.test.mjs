@@ -476,6 +476,13 @@ test("instructor: create a course, a slot and an assignment, export the gradeboo
 
   await navTo("Rigs");
   await page.locator("table tbody tr").first().waitFor();
+  // The e2e server's rigs are simulated on the server itself: attached "here".
+  const attachedCol = (await page.locator("table thead th").allTextContents()).indexOf("Attached");
+  assert.ok(attachedCol >= 0, "the rigs table says where each rig is attached");
+  assert.equal(
+    (await page.locator("table tbody tr").first().locator("td").nth(attachedCol).textContent())?.trim(),
+    "here",
+  );
   await shot("instructor-rigs");
 
   // An assignment, then its gradebook export.
