@@ -14,6 +14,18 @@
 //! multiple shooting, without the continuity constraints: neighbouring starts are
 //! tied to the same recorded samples instead.
 //!
+//! Each segment's rows are weighted by its own floor: the measurement noise and
+//! how far the replay departs from linear in what the refinement treats as linear.
+//! The cart's start velocity and its friction are moved by their standard error
+//! (tolerance) both ways; where the replay is linear in them the two differences
+//! cancel (`(p+ + p-) / 2 - p0 = 0`), where the cart sticks or breaks away within
+//! the segment they do not, and the segment weighs less by that remainder in
+//! quadrature (weighted least squares with each segment's variance; Ljung,
+//! *System Identification*, 2nd ed., sec. 7.3, the weights of a prediction-error
+//! criterion). Whether a cart sticks is decided by the friction's breakaway force
+//! at rest within its tolerance: a segment where it does carries little about the
+//! other physics.
+//!
 //! The ladder runs from an eighth of a second to four seconds (doubling). On each
 //! horizon the noise floor is measured (see [`Horizon::floors`]): how far the
 //! declared model's projected replay moves when the start states move by their
@@ -44,6 +56,12 @@ pub const PREDICTABLE: f64 = 2.0;
 /// cable's stretch have not yet moved the cart by an encoder step.
 pub const SHORTEST_USED_S: f64 = 0.25;
 
+/// Longest horizon (s) on which a closed loop's recorded command is replayed open
+/// loop: without the feedback that re-centres it, a replay drifts from its start
+/// error and, wherever the cart sticks, from when it breaks away, by more than an
+/// actuator's milliseconds move it over seconds.
+pub const LONGEST_OPEN_S: f64 = 0.5;
+
 /// Width of the start-state prior, in standard errors of the local estimate: the
 /// estimate's standard error assumes white quantisation and a cubic path over its
 /// window, and fast transients bias it beyond that.
@@ -70,6 +88,10 @@ struct Segment {
     /// `M G`, `M = s (I - J K)` the information left in the rows once the start
     /// state is fitted (the reduced normal matrix of the segment).
     mg: DMatrix<f64>,
+    /// Weight of the segment's rows per signal: the measurement noise over the
+    /// segment's own floor, its replay's departure from linearity added (see the
+    /// module's text).
+    w: Vec<f64>,
 }
 
 /// One horizon of the ladder.
@@ -116,10 +138,32 @@ impl Horizon {
         stride: usize,
         o: Opts,
     ) -> Self {
+        Self::with_loop(
+            data,
+            nominal,
+            samples,
+            split,
+            stride,
+            o,
+            data.controller.is_some(),
+        )
+    }
+
+    /// As [`Horizon::new`], the segments run `closed` (the declared controller in
+    /// the loop) or on the recorded command.
+    pub fn with_loop(
+        data: &Data,
+        nominal: &Model,
+        samples: usize,
+        split: usize,
+        stride: usize,
+        o: Opts,
+        closed: bool,
+    ) -> Self {
         let n = data.len();
         let method = Method::Shooting {
             horizon: samples,
-            closed: data.controller.is_some(),
+            closed,
         };
         let signals = data.signals();
         let meas: Vec<f64> = signals
@@ -152,18 +196,65 @@ impl Horizon {
             .iter()
             .map(|m| predict(data, m, method, 0..n, o))
             .collect();
+        // The same moves the other way: where the replay is linear in them the
+        // two differences cancel, where the cart sticks or breaks away they do not.
+        let back: Vec<(Prediction, Prediction)> = {
+            let minus_v = predict(
+                data,
+                nominal,
+                method,
+                0..n,
+                Opts {
+                    start_delta: sig[1].map(|v| -v),
+                    ..o
+                },
+            );
+            let plus_f = predict(
+                data,
+                &friction_moved(nominal, TOLERANCES.friction),
+                method,
+                0..n,
+                o,
+            );
+            let minus_f = predict(
+                data,
+                &friction_moved(nominal, -TOLERANCES.friction),
+                method,
+                0..n,
+                o,
+            );
+            vec![(perturbed[1].clone(), minus_v), (plus_f, minus_f)]
+        };
         let mut segs = Vec::new();
         let mut s = 0;
         while s < n {
             let end = (s + samples).min(n).min(if s < split { split } else { n });
             let rows: Vec<usize> = (s..end).step_by(stride.max(1)).collect();
             let m = rows.len() * signals.len();
+            // Per signal: `meas / sqrt(meas^2 + c^2)`, `c` the RMS over the
+            // segment's rows of `(p+ + p-) / 2 - p0`, both moves in quadrature.
+            let mut w = vec![1.0; m];
+            for (si, &sg) in signals.iter().enumerate() {
+                let a = base.signal(sg);
+                let mut ss = 0.0;
+                for (plus, minus) in &back {
+                    for &k in &rows {
+                        let c = 0.5 * (plus.signal(sg)[k] + minus.signal(sg)[k]) - a[k];
+                        if c.is_finite() {
+                            ss += c * c;
+                        }
+                    }
+                }
+                let c2 = ss / rows.len().max(1) as f64;
+                let wi = meas[si] / (meas[si] * meas[si] + c2).sqrt();
+                w[si * rows.len()..(si + 1) * rows.len()].fill(wi);
+            }
             let mut j = DMatrix::<f64>::zeros(m, sig.len());
             for (c, p) in perturbed.iter().enumerate() {
                 for (si, &sg) in signals.iter().enumerate() {
                     let (a, b) = (base.signal(sg), p.signal(sg));
                     for (ri, &k) in rows.iter().enumerate() {
-                        let d = (b[k] - a[k]) / meas[si];
+                        let d = w[si * rows.len() + ri] * (b[k] - a[k]) / meas[si];
                         j[(si * rows.len() + ri, c)] = if d.is_finite() { d } else { 0.0 };
                     }
                 }
@@ -182,7 +273,7 @@ impl Horizon {
                 for (si, &sg) in signals.iter().enumerate() {
                     let (a, b) = (base.signal(sg), p.signal(sg));
                     for (ri, &k) in rows.iter().enumerate() {
-                        let d = (b[k] - a[k]) / meas[si];
+                        let d = w[si * rows.len() + ri] * (b[k] - a[k]) / meas[si];
                         g[(si * rows.len() + ri, c)] = if d.is_finite() { d } else { 0.0 };
                     }
                 }
@@ -197,6 +288,7 @@ impl Horizon {
                 k,
                 g,
                 mg,
+                w,
             });
             s = end;
         }
@@ -284,8 +376,9 @@ impl Horizon {
                 let mut r = DVector::<f64>::zeros(m * signals.len());
                 for (si, &sg) in signals.iter().enumerate() {
                     for (ri, &k) in seg.rows.iter().enumerate() {
-                        let d =
-                            (b.signal(sg)[k - b.start] - a.signal(sg)[k - a.start]) / self.meas[si];
+                        let d = seg.w[si * m + ri]
+                            * (b.signal(sg)[k - b.start] - a.signal(sg)[k - a.start])
+                            / self.meas[si];
                         r[si * m + ri] = if d.is_finite() { d } else { 1e6 };
                     }
                 }
@@ -430,7 +523,7 @@ impl Horizon {
             let pred = p.signal(sg);
             for (ri, &k) in seg.rows.iter().enumerate() {
                 let v = match pred.get(k.wrapping_sub(p.start)) {
-                    Some(q) if k >= p.start => (q - rec[k]) / self.meas[si],
+                    Some(q) if k >= p.start => seg.w[si * m + ri] * (q - rec[k]) / self.meas[si],
                     _ => 0.0,
                 };
                 r[si * m + ri] = if v.is_finite() { v } else { 1e6 };
@@ -467,6 +560,11 @@ impl Horizon {
         ratio <= PREDICTABLE
     }
 
+    /// Whether the segments run the declared controller (else the recorded command).
+    pub fn closed(&self) -> bool {
+        matches!(self.method, Method::Shooting { closed: true, .. })
+    }
+
     /// Segment starts (samples).
     pub fn starts(&self) -> Vec<usize> {
         self.segs.iter().map(|s| s.start).collect()
@@ -487,7 +585,8 @@ impl Horizon {
             // Interpolate the correction between rows.
             for (si, o) in out.iter_mut().enumerate() {
                 for (ri, &k) in seg.rows.iter().enumerate() {
-                    let c = corr[si * m + ri] * meas.get(si).copied().unwrap_or(1.0);
+                    let c = corr[si * m + ri] * meas.get(si).copied().unwrap_or(1.0)
+                        / seg.w.get(si * m + ri).copied().unwrap_or(1.0).max(1e-12);
                     let next = seg.rows.get(ri + 1).copied().unwrap_or(seg.end);
                     for kk in k..next {
                         if kk >= p.start && kk - p.start < o.len() {
@@ -509,6 +608,20 @@ fn refine(seg: &Segment, r: DVector<f64>, nu: &DVector<f64>) -> DVector<f64> {
     r + &seg.j * delta
 }
 
+/// The declared model with the cart's friction (every coefficient, both
+/// directions) moved by the relative amount `by`.
+fn friction_moved(nominal: &Model, by: f64) -> Model {
+    let mut m = nominal.clone();
+    let q = &mut m.params;
+    for fr in [&mut q.cart_friction_pos, &mut q.cart_friction_neg] {
+        fr.coulomb *= 1.0 + by;
+        fr.breakaway *= 1.0 + by;
+        fr.viscous *= 1.0 + by;
+    }
+    q.b *= 1.0 + by;
+    m
+}
+
 /// The declared model with each nuisance parameter moved by its tolerance
 /// ([`TOLERANCES`]), one model per parameter: the cart's effective mass, its
 /// friction (every coefficient, both directions), and with a rod its mass, length,
@@ -523,14 +636,7 @@ pub fn nuisance_models(data: &Data, nominal: &Model) -> Vec<Model> {
     };
     let mut out = vec![
         with(&|q| q.mc = Some(p.mc() * (1.0 + t.mass))),
-        with(&|q| {
-            for fr in [&mut q.cart_friction_pos, &mut q.cart_friction_neg] {
-                fr.coulomb *= 1.0 + t.friction;
-                fr.breakaway *= 1.0 + t.friction;
-                fr.viscous *= 1.0 + t.friction;
-            }
-            q.b *= 1.0 + t.friction;
-        }),
+        friction_moved(nominal, t.friction),
     ];
     if data.has_angle {
         out.push(with(&|q| q.mp *= 1.0 + t.mass));
@@ -577,8 +683,12 @@ pub fn ladder(data: &Data, train_fraction: f64) -> (Vec<usize>, usize) {
 /// declared model misses most on the training part, in units of each horizon's
 /// floor, among those of at least [`SHORTEST_USED_S`].
 pub fn used(ladder: &[Horizon], dt: f64) -> Vec<usize> {
+    // A replay of the recorded command runs open loop: on an unstable plant (the
+    // inverted rod) its start error grows until the linearised refinement no longer
+    // follows it, and such a horizon is rough, not telling.
     let mut idx: Vec<usize> = (0..ladder.len())
         .filter(|&i| ladder[i].samples as f64 * dt >= SHORTEST_USED_S - 1e-9)
+        .filter(|&i| ladder[i].closed() || ladder[i].predictable())
         .collect();
     if idx.is_empty() {
         idx = (0..ladder.len()).take(1).collect();

@@ -295,13 +295,29 @@ impl Setup {
         if opts.refined_horizons && matches!(method, Method::Shooting { .. }) {
             let (hs, split) = horizons::ladder(data, fraction);
             let stride = (split / opts.points_per_signal.max(1)).max(1);
-            setup.ladder = hs
+            // In a closed loop the controller answers a plant's mismatch and hides
+            // much of it; the recorded command replayed open loop over the same
+            // segments shows the plant's input-output relation directly (the direct
+            // approach to closed-loop identification, Ljung, System Identification,
+            // 2nd ed., sec. 13.4).
+            let closed = data.controller.is_some();
+            let mut specs: Vec<(usize, bool)> = hs.iter().map(|&h| (h, closed)).collect();
+            if closed {
+                specs.extend(
+                    hs.iter()
+                        .filter(|&&h| {
+                            let s = h as f64 * data.dt;
+                            (horizons::SHORTEST_USED_S - 1e-9..=horizons::LONGEST_OPEN_S + 1e-9)
+                                .contains(&s)
+                        })
+                        .map(|&h| (h, false)),
+                );
+            }
+            setup.ladder = specs
                 .par_iter()
-                .map(|&h| Horizon::new(data, &nominal, h, split, stride, ropts))
+                .map(|&(h, c)| Horizon::with_loop(data, &nominal, h, split, stride, ropts, c))
                 .collect();
             setup.used = horizons::used(&setup.ladder, data.dt);
-            setup.split = split;
-            setup.stride = stride;
         }
         setup
     }
