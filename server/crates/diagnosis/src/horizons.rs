@@ -209,21 +209,25 @@ impl Horizon {
                     ..o
                 },
             );
-            let plus_f = predict(
-                data,
-                &friction_moved(nominal, TOLERANCES.friction),
-                method,
-                0..n,
-                o,
-            );
-            let minus_f = predict(
-                data,
-                &friction_moved(nominal, -TOLERANCES.friction),
-                method,
-                0..n,
-                o,
-            );
-            vec![(perturbed[1].clone(), minus_v), (plus_f, minus_f)]
+            if closed {
+                vec![(perturbed[1].clone(), minus_v)]
+            } else {
+                let plus_f = predict(
+                    data,
+                    &friction_moved(nominal, TOLERANCES.friction),
+                    method,
+                    0..n,
+                    o,
+                );
+                let minus_f = predict(
+                    data,
+                    &friction_moved(nominal, -TOLERANCES.friction),
+                    method,
+                    0..n,
+                    o,
+                );
+                vec![(perturbed[1].clone(), minus_v), (plus_f, minus_f)]
+            }
         };
         let mut segs = Vec::new();
         let mut s = 0;
@@ -233,6 +237,10 @@ impl Horizon {
             let m = rows.len() * signals.len();
             // Per signal: `meas / sqrt(meas^2 + c^2)`, `c` the RMS over the
             // segment's rows of `(p+ + p-) / 2 - p0`, both moves in quadrature.
+            // Open-loop segments only: with the controller in the loop a
+            // breakaway timed differently is re-centred by the feedback, and the
+            // weights measured there took a gantry's 12 ms actuator lag below its
+            // floor (an independent simulator's run, tests/data/gantry_square_p1).
             let mut w = vec![1.0; m];
             for (si, &sg) in signals.iter().enumerate() {
                 let a = base.signal(sg);

@@ -59,10 +59,10 @@ pub struct Options {
     pub significance: f64,
     /// With multiple shooting, fit and compare on the ladder's refined horizons
     /// (start states and declared parameters fitted as nuisance, `horizons`) rather
-    /// than on the raw 0.25 s shooting. Off by default: on the edge set it names more
-    /// effects (7 of 15 right instead of 5), but on the project's own clean inverted
-    /// runs a 1-2 ms actuator lag then removes a quarter of the nominal error, a
-    /// false mismatch (see the README).
+    /// than on the raw 0.25 s shooting; with a closed loop the ladder also replays
+    /// the recorded command open loop. Off by default: on the edge set it names more
+    /// effects (9 of 15 right instead of 6), but it costs about 1.7 times the CPU
+    /// and takes a 20 s recording past the 10 s the README allows (see the README).
     pub refined_horizons: bool,
 }
 
@@ -588,6 +588,12 @@ fn horizon_ladder(
                     .zip(e)
                     .map(|(s, v)| (s.name().to_string(), round_sig(v)))
                     .collect(),
+                drive: if hz.closed() {
+                    "controller"
+                } else {
+                    "recorded_command"
+                }
+                .into(),
             }
         })
         .collect()

@@ -82,6 +82,14 @@ pub struct HorizonFloor {
     pub floor: BTreeMap<String, f64>,
     /// The declared model's held-out RMS error per signal (m, rad).
     pub nominal: BTreeMap<String, f64>,
+    /// What drives the segments: `controller` (the declared controller in the
+    /// loop) or `recorded_command` (a closed loop's recorded command, open loop).
+    #[serde(default = "controller")]
+    pub drive: String,
+}
+
+fn controller() -> String {
+    "controller".into()
 }
 
 /// What an unexplained mismatch leaves.

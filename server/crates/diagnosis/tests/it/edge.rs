@@ -33,7 +33,7 @@ const CASES: [&str; 15] = [
 const AT_LEAST: usize = 6;
 
 /// Cases right with the fits on the refined horizons (`Options::refined_horizons`).
-const AT_LEAST_REFINED: usize = 8;
+const AT_LEAST_REFINED: usize = 9;
 
 fn dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../tests/data/edge")
