@@ -16,8 +16,12 @@
 //!
 //! Each segment's rows are weighted by its own floor: the measurement noise and
 //! how far the replay departs from linear in what the refinement treats as linear.
-//! The cart's start velocity and its friction are moved by their standard error
-//! (tolerance) both ways; where the replay is linear in them the two differences
+//! The cart's start velocity is moved by its standard error both ways, and on an
+//! open-loop horizon its friction by its tolerance both ways too (with the
+//! controller in the loop the friction probe took an independent simulator's
+//! gantry with a 12 ms actuator lag, tests/data/gantry_square_p1, below its floor:
+//! the feedback re-centres a cart whose breakaway the model times differently);
+//! where the replay is linear in them the two differences
 //! cancel (`(p+ + p-) / 2 - p0 = 0`), where the cart sticks or breaks away within
 //! the segment they do not, and the segment weighs less by that remainder in
 //! quadrature (weighted least squares with each segment's variance; Ljung,
@@ -33,7 +37,10 @@
 //! when the integrator is refined, with the recording's measurement noise, in
 //! quadrature. The fits and comparisons use the horizons on which the declared
 //! model misses most, in units of that floor, on the training part: where the
-//! mismatch stands out.
+//! mismatch stands out. With a closed loop the 0.25 s and 0.5 s horizons are also
+//! run on the recorded command, open loop ([`LONGEST_OPEN_S`]): the controller
+//! answers an actuator's mismatch and hides much of it, the recorded command
+//! through the plant does not.
 
 use super::data::{Data, Signal, TOLERANCES};
 use super::noise::white_noise;
@@ -196,8 +203,9 @@ impl Horizon {
             .iter()
             .map(|m| predict(data, m, method, 0..n, o))
             .collect();
-        // The same moves the other way: where the replay is linear in them the
-        // two differences cancel, where the cart sticks or breaks away they do not.
+        // The same moves the other way (the module's text): where the replay is
+        // linear in them the two differences cancel, where the cart sticks or
+        // breaks away they do not.
         let back: Vec<(Prediction, Prediction)> = {
             let minus_v = predict(
                 data,
@@ -237,10 +245,6 @@ impl Horizon {
             let m = rows.len() * signals.len();
             // Per signal: `meas / sqrt(meas^2 + c^2)`, `c` the RMS over the
             // segment's rows of `(p+ + p-) / 2 - p0`, both moves in quadrature.
-            // Open-loop segments only: with the controller in the loop a
-            // breakaway timed differently is re-centred by the feedback, and the
-            // weights measured there took a gantry's 12 ms actuator lag below its
-            // floor (an independent simulator's run, tests/data/gantry_square_p1).
             let mut w = vec![1.0; m];
             for (si, &sg) in signals.iter().enumerate() {
                 let a = base.signal(sg);
