@@ -20,8 +20,13 @@ pub const PARAMETER_PENALTY: f64 = 0.03;
 pub const SIGNIFICANT_DROP: f64 = 0.25;
 /// Candidates within this fraction of the best penalised score are look-alikes.
 pub const LOOK_ALIKE: f64 = 0.10;
-/// Candidates of a later round refitted jointly with the effects already chosen.
-pub const BEAM: usize = 3;
+/// Candidates of a later round refitted jointly with the effects already chosen:
+/// all of them (more than the vocabulary holds). Ranked by their lone fits on top of
+/// the chosen effects, the right second effect can rank low: a gain error behind a
+/// Coulomb friction whose Stribeck excess took part of it (an independent
+/// simulator's cart run, tests/data/edge/cart_gain_coulomb_e14) explained little
+/// alone and most jointly.
+pub const BEAM: usize = 16;
 /// Candidates within this fraction of the best are a tie the prior breaks.
 pub const TIE: f64 = 0.02;
 
@@ -362,7 +367,7 @@ pub fn search(
             .collect();
         evaluations += fits.iter().map(|f| f.evaluations).sum::<usize>();
         fits.sort_by(|a, b| a.penalised(cands).total_cmp(&b.penalised(cands)));
-        // Beyond the first effect, the best few are refitted jointly with the effects
+        // Beyond the first effect, every candidate is refitted jointly with the effects
         // already chosen: an effect fitted alone absorbs part of another's error (a
         // Stribeck excess takes some of a gain error), and only the joint fit shows
         // what the pair explains.

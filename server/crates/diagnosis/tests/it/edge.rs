@@ -30,7 +30,7 @@ const CASES: [&str; 15] = [
 
 /// Cases right today. The goal is 13 (the edge README's rule); this guards what is reached so far
 /// against regressions and is raised as the diagnosis improves.
-const AT_LEAST: usize = 6;
+const AT_LEAST: usize = 7;
 
 /// Cases right with the fits on the refined horizons (`Options::refined_horizons`).
 const AT_LEAST_REFINED: usize = 9;
