@@ -61,7 +61,7 @@ pub struct Options {
     /// (start states and declared parameters fitted as nuisance, `horizons`) rather
     /// than on the raw 0.25 s shooting; with a closed loop the ladder also replays
     /// the recorded command open loop. Off by default: on the edge set it names more
-    /// effects (9 of 15 right instead of 6), but it costs about 1.7 times the CPU
+    /// effects (10 of 15 right instead of 7), but it costs about twice the CPU
     /// and takes a 20 s recording past the 10 s the README allows (see the README).
     pub refined_horizons: bool,
 }

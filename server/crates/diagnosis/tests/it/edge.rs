@@ -33,7 +33,7 @@ const CASES: [&str; 15] = [
 const AT_LEAST: usize = 7;
 
 /// Cases right with the fits on the refined horizons (`Options::refined_horizons`).
-const AT_LEAST_REFINED: usize = 9;
+const AT_LEAST_REFINED: usize = 10;
 
 fn dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../tests/data/edge")
@@ -112,7 +112,7 @@ fn edge_set_is_diagnosed_by_the_readme_rule() {
 
 /// The same with the fits and comparisons on the refined horizons: start states and
 /// declared parameters fitted as nuisance on the ladder's most telling horizons.
-/// About 4 minutes of CPU, 1.7 times the default's, so it is left out of the test
+/// About 4.5 minutes of CPU, twice the default's, so it is left out of the test
 /// command and run as the README's benchmark of the option.
 #[test]
 #[ignore = "benchmark of --refined-horizons: cargo test --release -p diagnosis --test it edge_set_on_refined_horizons -- --ignored"]
