@@ -59,10 +59,10 @@ pub struct Options {
     pub significance: f64,
     /// With multiple shooting, fit and compare on the ladder's refined horizons
     /// (start states and declared parameters fitted as nuisance, `horizons`) rather
-    /// than on the raw 0.25 s shooting. Off by default: on the edge set it names more
-    /// effects (7 of 15 right instead of 5), but on the project's own clean inverted
-    /// runs a 1-2 ms actuator lag then removes a quarter of the nominal error, a
-    /// false mismatch (see the README).
+    /// than on the raw 0.25 s shooting; with a closed loop the ladder also replays
+    /// the recorded command open loop. Off by default: on the edge set it names more
+    /// effects (10 of 15 right instead of 7), but it costs about twice the CPU
+    /// and takes a 20 s recording past the 10 s the README allows (see the README).
     pub refined_horizons: bool,
 }
 
@@ -295,13 +295,29 @@ impl Setup {
         if opts.refined_horizons && matches!(method, Method::Shooting { .. }) {
             let (hs, split) = horizons::ladder(data, fraction);
             let stride = (split / opts.points_per_signal.max(1)).max(1);
-            setup.ladder = hs
+            // In a closed loop the controller answers a plant's mismatch and hides
+            // much of it; the recorded command replayed open loop over the same
+            // segments shows the plant's input-output relation directly (the direct
+            // approach to closed-loop identification, Ljung, System Identification,
+            // 2nd ed., sec. 13.4).
+            let closed = data.controller.is_some();
+            let mut specs: Vec<(usize, bool)> = hs.iter().map(|&h| (h, closed)).collect();
+            if closed {
+                specs.extend(
+                    hs.iter()
+                        .filter(|&&h| {
+                            let s = h as f64 * data.dt;
+                            (horizons::SHORTEST_USED_S - 1e-9..=horizons::LONGEST_OPEN_S + 1e-9)
+                                .contains(&s)
+                        })
+                        .map(|&h| (h, false)),
+                );
+            }
+            setup.ladder = specs
                 .par_iter()
-                .map(|&h| Horizon::new(data, &nominal, h, split, stride, ropts))
+                .map(|&(h, c)| Horizon::with_loop(data, &nominal, h, split, stride, ropts, c))
                 .collect();
             setup.used = horizons::used(&setup.ladder, data.dt);
-            setup.split = split;
-            setup.stride = stride;
         }
         setup
     }
@@ -572,6 +588,12 @@ fn horizon_ladder(
                     .zip(e)
                     .map(|(s, v)| (s.name().to_string(), round_sig(v)))
                     .collect(),
+                drive: if hz.closed() {
+                    "controller"
+                } else {
+                    "recorded_command"
+                }
+                .into(),
             }
         })
         .collect()
