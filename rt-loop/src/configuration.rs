@@ -43,17 +43,20 @@ impl Configuration {
     }
 }
 
+/// A configuration name that is none of the four.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown configuration `{0}` (gantry, inverted, cart_only, swing_up)")]
+pub struct UnknownConfiguration(pub String);
+
 impl std::str::FromStr for Configuration {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownConfiguration;
+    fn from_str(s: &str) -> Result<Self, UnknownConfiguration> {
         match s {
             "gantry" => Ok(Self::Gantry),
             "inverted" => Ok(Self::Inverted),
             "cart_only" | "cart-only" => Ok(Self::CartOnly),
             "swing_up" | "swing-up" | "swingup" => Ok(Self::SwingUp),
-            _ => Err(format!(
-                "unknown configuration `{s}` (gantry, inverted, cart_only, swing_up)"
-            )),
+            _ => Err(UnknownConfiguration(s.to_string())),
         }
     }
 }

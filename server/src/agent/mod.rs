@@ -266,7 +266,7 @@ impl Agent {
                                     return LinkEnd::Refused(format!("{code}: {reason}"))
                                 }
                                 Ok(m) => { bad_in_a_row = 0; self.on_message(m).await }
-                                Err(e) => { bad_in_a_row += 1; Some(AgentMsg::Error { reason: e }) }
+                                Err(e) => { bad_in_a_row += 1; Some(AgentMsg::Error { reason: e.to_string() }) }
                             }
                         }
                         Some(Ok(Message::Binary(_))) => {

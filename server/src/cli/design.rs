@@ -50,7 +50,7 @@ fn render(args: &Args) -> anyhow::Result<String> {
     let configuration: Configuration = args
         .config
         .parse()
-        .map_err(|e: String| anyhow!("--config: {e}"))?;
+        .map_err(|e: rt_loop::configuration::UnknownConfiguration| anyhow!("--config: {e}"))?;
     let params = match &args.rig {
         Some(path) => RigParams::load(path).with_context(|| format!("--rig {}", path.display()))?,
         None => RigParams::default(),
@@ -112,10 +112,25 @@ fn name_argument(e: &DesignError) -> String {
     format!("{arg}: {}", e.reason)
 }
 
+/// Why a number on the command line is refused (after the entry's name).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+enum NumberError {
+    #[error("is not a number")]
+    NotANumber,
+    #[error("must be finite")]
+    NotFinite,
+    #[error("is empty")]
+    Empty,
+    #[error("real part {0}")]
+    Real(Box<NumberError>),
+    #[error("imaginary part {0}")]
+    Imaginary(Box<NumberError>),
+}
+
 fn parse_list<T>(
     s: &str,
     arg: &str,
-    item: impl Fn(&str) -> Result<T, String>,
+    item: impl Fn(&str) -> Result<T, NumberError>,
 ) -> anyhow::Result<Vec<T>> {
     s.split(',')
         .enumerate()
@@ -125,20 +140,20 @@ fn parse_list<T>(
         .collect()
 }
 
-fn parse_real(s: &str) -> Result<f64, String> {
-    let v: f64 = s.parse().map_err(|_| "is not a number".to_string())?;
+fn parse_real(s: &str) -> Result<f64, NumberError> {
+    let v: f64 = s.parse().map_err(|_| NumberError::NotANumber)?;
     if v.is_finite() {
         Ok(v)
     } else {
-        Err("must be finite".into())
+        Err(NumberError::NotFinite)
     }
 }
 
 /// `-6`, `-2+1.6i`, `-2-1.6i`, `1.6i`, `-i` (also with `j`).
-fn parse_complex(s: &str) -> Result<Complex, String> {
+fn parse_complex(s: &str) -> Result<Complex, NumberError> {
     let s: String = s.chars().filter(|c| !c.is_whitespace()).collect();
     if s.is_empty() {
-        return Err("is empty".into());
+        return Err(NumberError::Empty);
     }
     let Some(body) = s.strip_suffix('i').or_else(|| s.strip_suffix('j')) else {
         return parse_real(&s).map(|re| Complex::new(re, 0.0));
@@ -158,8 +173,8 @@ fn parse_complex(s: &str) -> Result<Complex, String> {
         "-" => "-1",
         x => x,
     };
-    let re = parse_real(re).map_err(|e| format!("real part {e}"))?;
-    let im = parse_real(im).map_err(|e| format!("imaginary part {e}"))?;
+    let re = parse_real(re).map_err(|e| NumberError::Real(Box::new(e)))?;
+    let im = parse_real(im).map_err(|e| NumberError::Imaginary(Box::new(e)))?;
     Ok(Complex::new(re, im))
 }
 

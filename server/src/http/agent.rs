@@ -174,7 +174,7 @@ async fn read_hello(socket: &mut WebSocket) -> Result<Hello, Refusal> {
         Some(Ok(Message::Text(t))) => match proto::parse::<AgentMsg>(&t) {
             Ok(AgentMsg::Hello(h)) => Ok(*h),
             Ok(_) => Err(refuse("the first message must be a hello".into())),
-            Err(e) => Err(refuse(e)),
+            Err(e) => Err(refuse(e.to_string())),
         },
         _ => Err(refuse("the first message must be a hello (text)".into())),
     }
@@ -268,7 +268,7 @@ async fn pump(
                     Err(reason) => {
                         bad_in_a_row += 1;
                         tracing::warn!("rig {}: refused a message from its agent: {reason}", rig.name);
-                        let m = proto::text(&proto::ServerMsg::Error { reason });
+                        let m = proto::text(&proto::ServerMsg::Error { reason: reason.to_string() });
                         if bad_in_a_row >= MAX_BAD_IN_A_ROW || socket.send(Message::Text(m.into())).await.is_err() {
                             return format!("{MAX_BAD_IN_A_ROW} bad messages in a row");
                         }
@@ -277,7 +277,7 @@ async fn pump(
             }
             _ = heartbeat.tick() => {
                 if let Err(e) = link.tick(conn) {
-                    return e;
+                    return e.to_string();
                 }
                 ticks += 1;
                 // The token's revocation closes the link at once; this is the backstop.

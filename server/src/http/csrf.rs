@@ -122,19 +122,26 @@ fn body_type(h: &HeaderMap) -> Result<(), ApiError> {
     }
 }
 
+/// What is wrong with a public URL given as the lab's origin.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum OriginError {
+    #[error("must start with https:// or http://")]
+    Scheme,
+    #[error("must name a host (and no user info)")]
+    Host,
+}
+
 /// The origin (`scheme://host[:port]`) of a public URL such as
 /// `https://lab.example.edu/`; an error names what is wrong.
-pub fn origin_of(url: &str) -> Result<String, String> {
-    let (scheme, rest) = url
-        .split_once("://")
-        .ok_or("must start with https:// or http://")?;
+pub fn origin_of(url: &str) -> Result<String, OriginError> {
+    let (scheme, rest) = url.split_once("://").ok_or(OriginError::Scheme)?;
     let scheme = scheme.to_ascii_lowercase();
     if scheme != "https" && scheme != "http" {
-        return Err("must start with https:// or http://".into());
+        return Err(OriginError::Scheme);
     }
     let authority = rest.split(['/', '?', '#']).next().unwrap_or("");
     if authority.is_empty() || authority.contains('@') {
-        return Err("must name a host (and no user info)".into());
+        return Err(OriginError::Host);
     }
     Ok(format!("{scheme}://{}", authority.to_ascii_lowercase()))
 }

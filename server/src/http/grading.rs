@@ -104,9 +104,9 @@ struct PolicyQuery {
 fn policy_of(q: &PolicyQuery, default: Policy) -> ApiResult<Policy> {
     match q.gradebook.as_deref().or(q.policy.as_deref()) {
         None => Ok(default),
-        Some(s) => s
-            .parse()
-            .map_err(|e: String| ApiError::validation("gradebook", e)),
+        Some(s) => s.parse().map_err(|e: gradebook::UnknownPolicy| {
+            ApiError::validation("gradebook", e.to_string())
+        }),
     }
 }
 
@@ -476,7 +476,7 @@ async fn grade_attempt(st: &AppState, attempt_id: i64, first: bool) -> ApiResult
             .map_err(ApiError::internal)?;
             match r {
                 Ok(report) => g.report = Some(report),
-                Err(e) => g.error = Some(e),
+                Err(e) => g.error = Some(e.to_string()),
             }
         }
     }

@@ -111,7 +111,7 @@ pub async fn list(
         .as_deref()
         .map(str::parse::<JobStatus>)
         .transpose()
-        .map_err(|e| ApiError::validation("status", e))?;
+        .map_err(|e| ApiError::validation("status", e.to_string()))?;
     let page = crate::http::page::Page::parse(q.after.as_deref(), q.limit.as_deref(), 100, 1000)?;
     let who = match user.role {
         Role::Admin => store::Visible::All,

@@ -54,16 +54,18 @@ impl std::fmt::Display for JobStatus {
     }
 }
 
+/// A status name that is none of the job's states; it names them.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("one of {}", JobStatus::ALL.map(JobStatus::as_str).join(", "))]
+pub struct UnknownStatus;
+
 impl std::str::FromStr for JobStatus {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownStatus;
+    fn from_str(s: &str) -> Result<Self, UnknownStatus> {
         Self::ALL
             .into_iter()
             .find(|v| v.as_str() == s)
-            .ok_or_else(|| {
-                let names: Vec<&str> = Self::ALL.iter().map(|v| v.as_str()).collect();
-                format!("one of {}", names.join(", "))
-            })
+            .ok_or(UnknownStatus)
     }
 }
 

@@ -182,7 +182,9 @@ fn paper_gains_outscore_a_sluggish_controller() {
     );
     assert!(bad.score.total < poor.score.total);
     // Bad submissions: the error names the field.
-    let e = parse_submission(r#"{"gains": [1, 2, 3]}"#).unwrap_err();
+    let e = parse_submission(r#"{"gains": [1, 2, 3]}"#)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("gains"), "{e}");
 }
 
@@ -238,9 +240,9 @@ fn poles_and_lqr_submissions_are_designed_on_the_model() {
     assert!(!g.metrics.supervisor_stopped);
     // An impossible design says which field and why.
     let sub = parse_submission(r#"{"poles": [[-1, 0], [-2, 0]]}"#).unwrap();
-    let e = grade_submission(&gantry, &p, &sub).unwrap_err();
+    let e = grade_submission(&gantry, &p, &sub).unwrap_err().to_string();
     assert!(e.starts_with("poles"), "{e}");
     let sub = parse_submission(r#"{"lqr": {"q": [1, 2, 3], "r": 0.35}}"#).unwrap();
-    let e = grade_submission(&gantry, &p, &sub).unwrap_err();
+    let e = grade_submission(&gantry, &p, &sub).unwrap_err().to_string();
     assert!(e.contains("lqr.q"), "{e}");
 }

@@ -32,14 +32,19 @@ impl Role {
     }
 }
 
+/// A role name that is none of the three.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown role `{0}` (student, instructor, admin)")]
+pub struct UnknownRole(pub String);
+
 impl std::str::FromStr for Role {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownRole;
+    fn from_str(s: &str) -> Result<Self, UnknownRole> {
         match s {
             "student" => Ok(Role::Student),
             "instructor" => Ok(Role::Instructor),
             "admin" => Ok(Role::Admin),
-            _ => Err(format!("unknown role `{s}` (student, instructor, admin)")),
+            _ => Err(UnknownRole(s.to_string())),
         }
     }
 }

@@ -313,7 +313,7 @@ impl Assignment {
             bounds::positive_at_most("metrics.recovery_band_m", b, SOFT_LIMIT_M, "m")
                 .map_err(broken)?;
         }
-        let w = m.lqr().map_err(|r| e("metrics.lqr_q", &r))?;
+        let w = m.lqr().map_err(|r| e("metrics.lqr_q", &r.to_string()))?;
         if let Some(w) = w {
             if !(w.r.is_finite() && w.r > 0.0) {
                 return Err(e("metrics.lqr_r", "must be positive"));

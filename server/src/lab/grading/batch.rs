@@ -4,6 +4,7 @@
 //! controller forms); its name is the file's stem.
 
 use super::assignment::Assignment;
+use super::error::{GradeError, SubmissionError};
 use super::metrics::{self, Metrics, QMatrix, StopInfo};
 use super::score::{self, Score};
 use indicatif::ProgressBar;
@@ -32,7 +33,7 @@ impl ControllerSubmission {
     /// given, or designed by `rt_loop::design::design` on the augmented model
     /// (eq. 15) of the assignment's configuration (the swing-up's catch is the
     /// upright design).
-    pub fn gains(&self, params: &RigParams, a: &Assignment) -> Result<[f64; 5], String> {
+    pub fn gains(&self, params: &RigParams, a: &Assignment) -> Result<[f64; 5], SubmissionError> {
         let configuration = match a.configuration {
             Configuration::SwingUp => Configuration::Inverted,
             c => c,
@@ -40,7 +41,7 @@ impl ControllerSubmission {
         let spec = match self {
             ControllerSubmission::Gains(k) => {
                 if let Some(i) = k.iter().position(|v| !v.is_finite()) {
-                    return Err(format!("gains[{i}]: must be a finite number"));
+                    return Err(SubmissionError::NotFinite(i));
                 }
                 return Ok(*k);
             }
@@ -52,12 +53,12 @@ impl ControllerSubmission {
                     QMatrix::Diagonal(d) => d.clone(),
                     QMatrix::Full(rows) => {
                         if rows.iter().any(|row| row.len() != 5) {
-                            return Err("lqr.q: a full Q has 5 rows of 5 entries".into());
+                            return Err(SubmissionError::FullQShape);
                         }
                         rows.concat()
                     }
                 };
-                DesignSpec::lqr_from_entries(&entries, *r).map_err(|e| format!("lqr.{e}"))?
+                DesignSpec::lqr_from_entries(&entries, *r).map_err(SubmissionError::LqrWeights)?
             }
         };
         let field = match self {
@@ -66,7 +67,7 @@ impl ControllerSubmission {
         };
         design(params, configuration, &spec)
             .map(|d| d.k)
-            .map_err(|e| format!("{field}: {e}"))
+            .map_err(|reason| SubmissionError::Design { field, reason })
     }
 }
 
@@ -83,7 +84,7 @@ pub fn grade_submission(
     a: &Assignment,
     params: &RigParams,
     sub: &ControllerSubmission,
-) -> Result<Graded, String> {
+) -> Result<Graded, GradeError> {
     let gains = sub.gains(params, a)?;
     let exp = a.experiment(params, gains);
     let run = simulate(&exp);
@@ -119,7 +120,7 @@ pub struct BatchRow {
 }
 
 /// A parsed submission file, or why it could not be read.
-pub type Loaded = (String, Result<ControllerSubmission, String>);
+pub type Loaded = (String, Result<ControllerSubmission, SubmissionError>);
 
 /// The `*.json` files of `dir`, sorted by name, parsed as submissions.
 pub fn load_dir(dir: &Path) -> anyhow::Result<Vec<Loaded>> {
@@ -138,7 +139,7 @@ pub fn load_dir(dir: &Path) -> anyhow::Result<Vec<Loaded>> {
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_default();
             let sub = std::fs::read_to_string(&p)
-                .map_err(|e| e.to_string())
+                .map_err(|e| SubmissionError::Read(std::sync::Arc::new(e)))
                 .and_then(|t| parse_submission(&t));
             (name, sub)
         })
@@ -146,14 +147,17 @@ pub fn load_dir(dir: &Path) -> anyhow::Result<Vec<Loaded>> {
 }
 
 /// Parse a submission's JSON; the error names the field.
-pub fn parse_submission(text: &str) -> Result<ControllerSubmission, String> {
+pub fn parse_submission(text: &str) -> Result<ControllerSubmission, SubmissionError> {
     let de = &mut serde_json::Deserializer::from_str(text);
     serde_path_to_error::deserialize(de).map_err(|e| {
         let path = e.path().to_string();
         if path == "." {
-            e.inner().to_string()
+            SubmissionError::NotASubmission(e.inner().to_string())
         } else {
-            format!("{path}: {}", e.inner())
+            SubmissionError::BadField {
+                path,
+                reason: e.inner().to_string(),
+            }
         }
     })
 }
@@ -170,7 +174,7 @@ pub fn grade_all(
         .map(|(name, sub)| {
             let res = sub
                 .as_ref()
-                .map_err(|e| e.clone())
+                .map_err(|e| GradeError::from(e.clone()))
                 .and_then(|s| grade_submission(a, params, s));
             progress.inc(1);
             match res {
@@ -183,7 +187,7 @@ pub fn grade_all(
                 Err(e) => BatchRow {
                     submission: name.clone(),
                     total: None,
-                    error: Some(e),
+                    error: Some(e.to_string()),
                     graded: None,
                 },
             }

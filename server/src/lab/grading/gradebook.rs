@@ -23,13 +23,18 @@ impl Policy {
     }
 }
 
+/// A gradebook policy name that is neither `best` nor `last`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown gradebook policy `{0}` (best, last)")]
+pub struct UnknownPolicy(pub String);
+
 impl std::str::FromStr for Policy {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownPolicy;
+    fn from_str(s: &str) -> Result<Self, UnknownPolicy> {
         match s {
             "best" => Ok(Policy::Best),
             "last" => Ok(Policy::Last),
-            _ => Err(format!("unknown gradebook policy `{s}` (best, last)")),
+            _ => Err(UnknownPolicy(s.to_string())),
         }
     }
 }
@@ -114,9 +119,8 @@ pub fn build(students: &[(i64, String)], tallies: &[Tally]) -> Vec<Row> {
 }
 
 /// The gradebook as CSV: `rank,student,total,attempt,attempts,job_id,version,graded_at`.
-pub fn to_csv(rows: &[Row]) -> Result<String, String> {
+pub fn to_csv(rows: &[Row]) -> Result<String, csv::Error> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    let e = |e: csv::Error| e.to_string();
     w.write_record([
         "rank",
         "student",
@@ -126,8 +130,7 @@ pub fn to_csv(rows: &[Row]) -> Result<String, String> {
         "job_id",
         "version",
         "graded_at",
-    ])
-    .map_err(e)?;
+    ])?;
     let o = |v: Option<i64>| v.map_or(String::new(), |v| v.to_string());
     for r in rows {
         w.write_record([
@@ -139,11 +142,13 @@ pub fn to_csv(rows: &[Row]) -> Result<String, String> {
             o(r.job_id),
             o(r.version),
             r.graded_at.clone().unwrap_or_default(),
-        ])
-        .map_err(e)?;
+        ])?;
     }
-    let bytes = w.into_inner().map_err(|e| e.to_string())?;
-    String::from_utf8(bytes).map_err(|e| e.to_string())
+    let bytes = w
+        .into_inner()
+        .map_err(|e| csv::Error::from(e.into_error()))?;
+    String::from_utf8(bytes)
+        .map_err(|e| csv::Error::from(std::io::Error::new(std::io::ErrorKind::InvalidData, e)))
 }
 
 #[cfg(test)]

@@ -23,6 +23,7 @@
 //!   stop time included): what follows is the rig made safe (force zero), not the
 //!   controller's doing. `duration_s` stays the recording's length.
 
+use super::error::{GradeError, NoValue, WeightsError};
 use rt_loop::configuration::Configuration;
 use rt_loop::controller::wrap_pi;
 use rt_loop::estimator::SlopeEstimator;
@@ -134,18 +135,18 @@ impl LqrWeights {
     }
 
     /// `Q` from a diagonal (5 numbers) or a full matrix (5 rows of 5); the error says why.
-    pub fn from_rows(q: &QMatrix, r: f64) -> Result<Self, String> {
+    pub fn from_rows(q: &QMatrix, r: f64) -> Result<Self, WeightsError> {
         match q {
             QMatrix::Diagonal(d) => {
                 let d: [f64; 5] = d
                     .as_slice()
                     .try_into()
-                    .map_err(|_| format!("a diagonal Q has 5 entries, not {}", d.len()))?;
+                    .map_err(|_| WeightsError::DiagonalLength(d.len()))?;
                 Ok(Self::diagonal(d, r))
             }
             QMatrix::Full(rows) => {
                 if rows.len() != 5 || rows.iter().any(|row| row.len() != 5) {
-                    return Err("a full Q has 5 rows of 5 entries".into());
+                    return Err(WeightsError::FullShape);
                 }
                 let mut m = [[0.0; 5]; 5];
                 for (i, row) in rows.iter().enumerate() {
@@ -266,12 +267,12 @@ impl Default for MetricSettings {
 
 impl MetricSettings {
     /// The LQR weights, when both `lqr_q` and `lqr_r` are given and well formed.
-    pub fn lqr(&self) -> Result<Option<LqrWeights>, String> {
+    pub fn lqr(&self) -> Result<Option<LqrWeights>, WeightsError> {
         match (&self.lqr_q, self.lqr_r) {
             (Some(q), Some(r)) => LqrWeights::from_rows(q, r).map(Some),
             (None, None) => Ok(None),
-            (Some(_), None) => Err("lqr_q is given without lqr_r".into()),
-            (None, Some(_)) => Err("lqr_r is given without lqr_q".into()),
+            (Some(_), None) => Err(WeightsError::QWithoutR),
+            (None, Some(_)) => Err(WeightsError::RWithoutQ),
         }
     }
 }
@@ -370,59 +371,52 @@ pub struct Metrics {
 
 impl Metrics {
     /// The value a criterion sees (booleans as 1 or 0), or why there is none.
-    pub fn value(&self, name: MetricName) -> Result<f64, String> {
+    pub fn value(&self, name: MetricName) -> Result<f64, NoValue> {
         let b = |v: bool| if v { 1.0 } else { 0.0 };
         let unsettled = || {
             self.steps
                 .iter()
                 .find(|s| s.settling_time_s.is_none())
-                .map(|s| {
-                    format!(
-                        "the step at t = {:.3} s did not settle within the {} % band before t = {:.3} s",
-                        s.t,
-                        self.settling_band * 100.0,
-                        s.window_end_s
-                    )
+                .map(|s| NoValue::Unsettled {
+                    t: s.t,
+                    band_pct: self.settling_band * 100.0,
+                    window_end_s: s.window_end_s,
                 })
-                .unwrap_or_else(|| "the reference has no step".into())
+                .unwrap_or(NoValue::NoStep)
         };
         let v = match name {
             MetricName::SettlingTimeS => self.settling_time_s.ok_or_else(unsettled)?,
-            MetricName::OvershootPct => self.overshoot_pct.ok_or("the reference has no step")?,
-            MetricName::RiseTimeS => self.rise_time_s.ok_or_else(|| {
+            MetricName::OvershootPct => self.overshoot_pct.ok_or(NoValue::NoStep)?,
+            MetricName::RiseTimeS => self.rise_time_s.ok_or({
                 if self.steps.is_empty() {
-                    "the reference has no step".to_string()
+                    NoValue::NoStep
                 } else {
-                    "the cart never reached 90 % of a step".to_string()
+                    NoValue::NeverRose
                 }
             })?,
-            MetricName::SteadyStateErrorM => {
-                self.steady_state_error_m.ok_or("the recording is empty")?
+            MetricName::SteadyStateErrorM => self.steady_state_error_m.ok_or(NoValue::Empty)?,
+            MetricName::PendulumMaxDevRad => {
+                self.pendulum_max_dev_rad.ok_or(NoValue::NeverUpright)?
             }
-            MetricName::PendulumMaxDevRad => self
-                .pendulum_max_dev_rad
-                .ok_or("the pendulum never reached upright")?,
-            MetricName::PendulumRmsDevRad => self
-                .pendulum_rms_dev_rad
-                .ok_or("the pendulum never reached upright")?,
+            MetricName::PendulumRmsDevRad => {
+                self.pendulum_rms_dev_rad.ok_or(NoValue::NeverUpright)?
+            }
             MetricName::ForceRmsN => self.force_rms_n,
             MetricName::ForcePeakN => self.force_peak_n,
             MetricName::SaturationFraction => self.saturation_fraction,
-            MetricName::LqrCost => self.lqr_cost.ok_or("no Q and R were given")?,
-            MetricName::RecoveryTimeS => self.recovery_time_s.ok_or_else(|| {
+            MetricName::LqrCost => self.lqr_cost.ok_or(NoValue::NoWeights)?,
+            MetricName::RecoveryTimeS => self.recovery_time_s.ok_or({
                 if self.disturbance.is_none() {
-                    "the run had no disturbance".to_string()
+                    NoValue::NoDisturbance
                 } else if self.supervisor_stopped {
-                    "the supervisor stopped the run before it recovered".to_string()
+                    NoValue::StoppedBeforeRecovery
                 } else {
-                    "the pendulum did not recover within the band".to_string()
+                    NoValue::NotRecovered
                 }
             })?,
             MetricName::SupervisorStopped => b(self.supervisor_stopped),
-            MetricName::TimeToUprightS => self
-                .time_to_upright_s
-                .ok_or("the pendulum never reached upright")?,
-            MetricName::StayedBalanced => b(self.stayed_balanced.ok_or("not a swing-up run")?),
+            MetricName::TimeToUprightS => self.time_to_upright_s.ok_or(NoValue::NeverUpright)?,
+            MetricName::StayedBalanced => b(self.stayed_balanced.ok_or(NoValue::NotSwingUp)?),
         };
         Ok(v)
     }
@@ -540,9 +534,9 @@ fn steady_error(x: &[f64], r: &[f64], i0: usize, end: usize) -> f64 {
 }
 
 /// Compute every metric of a recording.
-pub fn compute(rec: &Recording, ctx: &MetricContext) -> Result<Metrics, String> {
+pub fn compute(rec: &Recording, ctx: &MetricContext) -> Result<Metrics, GradeError> {
     if rec.is_empty() {
-        return Err("the recording has no samples".into());
+        return Err(GradeError::Empty);
     }
     let stop = ctx
         .stop
@@ -579,7 +573,7 @@ fn compute_samples(
     rec: &Recording,
     ctx: &MetricContext,
     stop: Option<StopInfo>,
-) -> Result<Metrics, String> {
+) -> Result<Metrics, GradeError> {
     let cfg = rec.meta.configuration;
     let settings = &ctx.settings;
     let r = reference_samples(rec);

@@ -4,12 +4,14 @@
 
 pub mod assignment;
 pub mod batch;
+pub mod error;
 pub mod gradebook;
 pub mod metrics;
 pub mod score;
 pub mod store;
 
 use assignment::Assignment;
+use error::GradeError;
 use metrics::{MetricContext, MetricSettings, Metrics, StopInfo};
 use rt_loop::recording::Recording;
 use rt_loop::RigParams;
@@ -44,7 +46,7 @@ pub fn grade_recording(
     rec: &Recording,
     a: Option<&Assignment>,
     params: &RigParams,
-) -> Result<Report, String> {
+) -> Result<Report, GradeError> {
     grade_run(rec, a, params, None)
 }
 
@@ -55,20 +57,16 @@ pub fn grade_run(
     a: Option<&Assignment>,
     params: &RigParams,
     stop: Option<StopInfo>,
-) -> Result<Report, String> {
+) -> Result<Report, GradeError> {
     if let Some(a) = a {
         if a.configuration != rec.meta.configuration {
-            return Err(format!(
-                "the recording is a {} run and the assignment asks for {}",
-                rec.meta.configuration.name(),
-                a.configuration.name()
-            ));
+            return Err(GradeError::WrongConfiguration {
+                recording: rec.meta.configuration.name(),
+                assignment: a.configuration.name(),
+            });
         }
     }
-    let params = rec
-        .meta
-        .declared_params(params)
-        .map_err(|e| e.to_string())?;
+    let params = rec.meta.declared_params(params)?;
     let metrics = metrics::compute(rec, &context(a, &params, stop))?;
     let score = a.map(|a| score::score(a, &metrics));
     Ok(Report { metrics, score })

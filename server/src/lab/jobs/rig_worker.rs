@@ -247,6 +247,7 @@ fn drive(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::lab::rigs::driver::DriverError;
 
     /// A loop that accepts a run, then never reports again (a hung or unplugged rig).
     struct Silent {
@@ -254,7 +255,7 @@ mod tests {
     }
 
     impl RigDriver for Silent {
-        fn start(&mut self, _exp: &Experiment) -> Result<(), String> {
+        fn start(&mut self, _exp: &Experiment) -> Result<(), DriverError> {
             Ok(())
         }
         fn abort(&mut self) {

@@ -113,7 +113,9 @@ pub fn parse(body: &[u8], rigs: &[String]) -> ApiResult<Submission> {
         .as_str()
         .ok_or_else(|| ApiError::validation("configuration", "must be a string"))?
         .parse()
-        .map_err(|e: String| ApiError::validation("configuration", e))?;
+        .map_err(|e: rt_loop::configuration::UnknownConfiguration| {
+            ApiError::validation("configuration", e.to_string())
+        })?;
     let controller = parse_controller(field("controller")?, configuration)?;
     let duration_s = field("duration_s")?
         .as_f64()

@@ -158,10 +158,15 @@ struct Due {
     sub: String,
 }
 
+/// A line item URL that is not a URL.
+#[derive(Debug, thiserror::Error)]
+#[error("the line item URL: {0}")]
+pub struct BadLineItem(#[from] url::ParseError);
+
 /// `{lineitem}/scores`, the query kept (AGS 2.0 3.4: the scores URL is the line
 /// item's with `/scores` appended to its path).
-pub fn scores_url(lineitem: &str) -> Result<String, String> {
-    let mut u = url::Url::parse(lineitem).map_err(|e| format!("the line item URL: {e}"))?;
+pub fn scores_url(lineitem: &str) -> Result<String, BadLineItem> {
+    let mut u = url::Url::parse(lineitem)?;
     let path = format!("{}/scores", u.path().trim_end_matches('/'));
     u.set_path(&path);
     Ok(u.into())
@@ -173,7 +178,7 @@ async fn send(lab: &Service, d: &Due) -> Result<(), ServiceError> {
         .map_err(|e| ServiceError::transient(e.to_string()))?
         .ok_or_else(|| ServiceError::permanent("the LMS is no longer registered"))?;
     let token = service_token::token(&lab.lti, &lab.db, &platform, &[SCOPE_SCORE]).await?;
-    let url = scores_url(&d.lineitem_url).map_err(ServiceError::permanent)?;
+    let url = scores_url(&d.lineitem_url).map_err(|e| ServiceError::permanent(e.to_string()))?;
     let body = json!({
         "userId": d.sub, "scoreGiven": d.score_given, "scoreMaximum": d.score_maximum,
         "comment": d.comment, "timestamp": d.timestamp,

@@ -3,7 +3,7 @@
 //! platform rotated its keys), at most once per [`REFETCH_GAP`] so that tokens with
 //! made-up kids cannot make the lab hammer the LMS.
 
-use super::{read_json, refused};
+use super::{read_json, refused, AnswerError};
 use crate::lab::error::ApiError;
 use jsonwebtoken::DecodingKey;
 use serde_json::Value;
@@ -108,19 +108,36 @@ fn unknown_kid(kid: &str) -> ApiError {
     )
 }
 
-async fn fetch(http: &reqwest::Client, url: &str) -> Result<Value, String> {
+/// Why a platform's key set could not be fetched.
+#[derive(Debug, thiserror::Error)]
+enum FetchError {
+    #[error(transparent)]
+    Answer(#[from] AnswerError),
+    #[error("{url} answered {status}")]
+    Status {
+        url: String,
+        status: reqwest::StatusCode,
+    },
+    #[error("{0} is not a key set (no `keys` list)")]
+    NotAKeySet(String),
+}
+
+async fn fetch(http: &reqwest::Client, url: &str) -> Result<Value, FetchError> {
     let resp = http
         .get(url)
         .header("Accept", "application/json")
         .send()
         .await
-        .map_err(|e| e.to_string())?;
+        .map_err(AnswerError::from)?;
     if !resp.status().is_success() {
-        return Err(format!("{url} answered {}", resp.status()));
+        return Err(FetchError::Status {
+            url: url.to_string(),
+            status: resp.status(),
+        });
     }
     let set = read_json(resp, MAX_BYTES).await?;
     if !set["keys"].is_array() {
-        return Err(format!("{url} is not a key set (no `keys` list)"));
+        return Err(FetchError::NotAKeySet(url.to_string()));
     }
     Ok(set)
 }

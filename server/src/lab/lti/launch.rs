@@ -304,7 +304,7 @@ async fn check_claims(
             format!("more than {} roles", roles::MAX_ROLES),
         ));
     }
-    let role = roles::lab_role(&claimed).map_err(|e| refused("roles", e))?;
+    let role = roles::lab_role(&claimed).map_err(|e| refused("roles", e.to_string()))?;
     let context = t
         .context
         .clone()

@@ -104,17 +104,28 @@ pub fn spawn_workers(lab: &Service) {
     keys::spawn_rotation(lab.db.clone());
 }
 
+/// Why an LMS's answer could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum AnswerError {
+    #[error(transparent)]
+    Transport(#[from] reqwest::Error),
+    #[error("the answer is longer than {0} bytes")]
+    TooLong(usize),
+    #[error("the answer is not JSON: {0}")]
+    NotJson(#[from] serde_json::Error),
+}
+
 /// Read an LMS's answer as JSON, refusing one longer than `max` bytes.
 pub async fn read_json(
     mut resp: reqwest::Response,
     max: usize,
-) -> Result<serde_json::Value, String> {
+) -> Result<serde_json::Value, AnswerError> {
     let mut body = Vec::new();
-    while let Some(chunk) = resp.chunk().await.map_err(|e| e.to_string())? {
+    while let Some(chunk) = resp.chunk().await? {
         if body.len() + chunk.len() > max {
-            return Err(format!("the answer is longer than {max} bytes"));
+            return Err(AnswerError::TooLong(max));
         }
         body.extend_from_slice(&chunk);
     }
-    serde_json::from_slice(&body).map_err(|e| format!("the answer is not JSON: {e}"))
+    Ok(serde_json::from_slice(&body)?)
 }

@@ -91,7 +91,7 @@ async fn fetch_members(lti: &Lti, token: &str, url: &str) -> Result<Vec<Value>, 
             .and_then(next_link);
         let page = read_json(resp, MAX_PAGE_BYTES)
             .await
-            .map_err(ServiceError::transient)?;
+            .map_err(|e| ServiceError::transient(e.to_string()))?;
         let list = page["members"]
             .as_array()
             .ok_or_else(|| ServiceError::permanent("the roster has no `members` list"))?;

@@ -39,21 +39,30 @@ fn institution_role(r: &str) -> Option<Role> {
     }
 }
 
+/// Why a launch's roles give no lab role.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RoleError {
+    #[error("the launch names no role")]
+    NoRole,
+    /// The first few of the roles it names, joined.
+    #[error(
+        "none of the launch's roles ({0}) is one the lab knows: an Instructor, \
+         ContentDeveloper or Administrator of the course, or a Learner"
+    )]
+    Unknown(String),
+}
+
 /// The lab role of a launch's roles; `Err` names why there is none.
-pub fn lab_role(roles: &[String]) -> Result<Role, String> {
+pub fn lab_role(roles: &[String]) -> Result<Role, RoleError> {
     if roles.is_empty() {
-        return Err("the launch names no role".into());
+        return Err(RoleError::NoRole);
     }
     let pick = |f: fn(&str) -> Option<Role>| roles.iter().filter_map(|r| f(r)).max();
     pick(context_role)
         .or_else(|| pick(institution_role))
         .ok_or_else(|| {
             let shown: Vec<&str> = roles.iter().take(5).map(String::as_str).collect();
-            format!(
-                "none of the launch's roles ({}) is one the lab knows: an Instructor, \
-             ContentDeveloper or Administrator of the course, or a Learner",
-                shown.join(", ")
-            )
+            RoleError::Unknown(shown.join(", "))
         })
 }
 
@@ -84,9 +93,11 @@ mod tests {
 
     #[test]
     fn missing_unknown_and_system_roles_are_refused() {
-        assert!(lab_role(&[]).unwrap_err().contains("no role"));
+        assert!(lab_role(&[]).unwrap_err().to_string().contains("no role"));
         let sys = "http://purl.imsglobal.org/vocab/lis/v2/system/person#Administrator";
-        let e = lab_role(&r(&[sys, "http://example.org/Janitor"])).unwrap_err();
+        let e = lab_role(&r(&[sys, "http://example.org/Janitor"]))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("Janitor"), "{e}");
     }
 }

@@ -176,13 +176,13 @@ pub struct JobSpec {
 
 impl JobSpec {
     /// The job of an experiment (closed loop only: jobs are never open loop).
-    pub fn of(exp: &Experiment, supervisor: SupervisorConfig) -> Result<Self, String> {
+    pub fn of(exp: &Experiment, supervisor: SupervisorConfig) -> Result<Self, ProtocolError> {
         let Drive::Closed {
             controller,
             reference,
         } = &exp.drive
         else {
-            return Err("a rig agent runs closed-loop jobs only".into());
+            return Err(ProtocolError::OpenLoop);
         };
         Ok(Self {
             configuration: exp.configuration,
@@ -264,21 +264,42 @@ pub fn stricter(a: SupervisorConfig, b: SupervisorConfig) -> SupervisorConfig {
     }
 }
 
+/// Why a frame of this protocol is refused (the link stays up).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ProtocolError {
+    #[error("a text message of {0} bytes is over the limit of {MAX_TEXT}")]
+    TextTooLong(usize),
+    #[error("not a message of this protocol: {0}")]
+    NotAMessage(String),
+    #[error("`{path}`: {reason}")]
+    BadField { path: String, reason: String },
+    #[error("a binary message of {0} bytes is over the limit of {MAX_BINARY}")]
+    BinaryTooLong(usize),
+    #[error("a binary message that is not a sample batch")]
+    NotABatch,
+    #[error("a sample batch of {len} bytes does not hold the {count} samples it announces")]
+    BatchSize { len: usize, count: usize },
+    #[error("a sample batch with a non-finite value")]
+    NotFinite,
+    #[error("a rig agent runs closed-loop jobs only")]
+    OpenLoop,
+}
+
 /// Parse a text frame, refusing oversized ones. The error names the reason.
-pub fn parse<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
+pub fn parse<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, ProtocolError> {
     if text.len() > MAX_TEXT {
-        return Err(format!(
-            "a text message of {} bytes is over the limit of {MAX_TEXT}",
-            text.len()
-        ));
+        return Err(ProtocolError::TextTooLong(text.len()));
     }
     let de = &mut serde_json::Deserializer::from_str(text);
     serde_path_to_error::deserialize(de).map_err(|e| {
         let path = e.path().to_string();
         if path == "." || path.is_empty() {
-            format!("not a message of this protocol: {}", e.inner())
+            ProtocolError::NotAMessage(e.inner().to_string())
         } else {
-            format!("`{path}`: {}", e.inner())
+            ProtocolError::BadField {
+                path,
+                reason: e.inner().to_string(),
+            }
         }
     })
 }
@@ -316,15 +337,12 @@ pub struct BatchHeader {
 
 /// Decode a binary frame into `out` (appended): its header, or why it is refused.
 /// Every value must be finite.
-pub fn decode_batch(b: &[u8], out: &mut Vec<Sample>) -> Result<BatchHeader, String> {
+pub fn decode_batch(b: &[u8], out: &mut Vec<Sample>) -> Result<BatchHeader, ProtocolError> {
     if b.len() > MAX_BINARY {
-        return Err(format!(
-            "a binary message of {} bytes is over the limit of {MAX_BINARY}",
-            b.len()
-        ));
+        return Err(ProtocolError::BinaryTooLong(b.len()));
     }
     if b.len() < BATCH_HEADER || b[0] != KIND_SAMPLES {
-        return Err("a binary message that is not a sample batch".into());
+        return Err(ProtocolError::NotABatch);
     }
     let u64_at = |i: usize| {
         let mut a = [0u8; 8];
@@ -335,10 +353,10 @@ pub fn decode_batch(b: &[u8], out: &mut Vec<Sample>) -> Result<BatchHeader, Stri
     let from = u64_at(9);
     let count = u16::from_le_bytes([b[17], b[18]]) as usize;
     if count > MAX_BATCH || b.len() != BATCH_HEADER + count * SAMPLE_BYTES {
-        return Err(format!(
-            "a sample batch of {} bytes does not hold the {count} samples it announces",
-            b.len()
-        ));
+        return Err(ProtocolError::BatchSize {
+            len: b.len(),
+            count,
+        });
     }
     let start = out.len();
     for chunk in b[BATCH_HEADER..].chunks_exact(SAMPLE_BYTES) {
@@ -361,7 +379,7 @@ pub fn decode_batch(b: &[u8], out: &mut Vec<Sample>) -> Result<BatchHeader, Stri
             .all(|v| v.is_finite())
         {
             out.truncate(start);
-            return Err("a sample batch with a non-finite value".into());
+            return Err(ProtocolError::NotFinite);
         }
         out.push(s);
     }
@@ -425,12 +443,15 @@ mod tests {
         let m = ServerMsg::Ping { seq: 3 };
         assert_eq!(text(&m), r#"{"type":"ping","seq":3}"#);
         assert_eq!(parse::<ServerMsg>(&text(&m)).unwrap(), m);
-        let e = parse::<AgentMsg>(r#"{"type":"pong","seq":1,"extra":2}"#).unwrap_err();
+        let e = parse::<AgentMsg>(r#"{"type":"pong","seq":1,"extra":2}"#)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("extra"), "{e}");
         assert!(parse::<AgentMsg>("not json").is_err());
         let big = format!(r#"{{"type":"error","reason":"{}"}}"#, "a".repeat(MAX_TEXT));
         assert!(parse::<AgentMsg>(&big)
             .unwrap_err()
+            .to_string()
             .contains("over the limit"));
     }
 }

@@ -44,11 +44,41 @@ pub enum DriverEvent {
     Fault(String),
 }
 
+/// Why a rig did not start (or could not be set up for) a run.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum DriverError {
+    #[error("a run is in progress")]
+    Busy,
+    #[error("the rig's agent is not connected")]
+    NotConnected,
+    #[error("the link to the rig's agent dropped before the run started")]
+    LinkDropped,
+    #[error("the rig's agent did not start the run in time")]
+    StartTimeout,
+    /// The agent refused the run, in its words.
+    #[error("{0}")]
+    Refused(String),
+    #[error(transparent)]
+    Protocol(#[from] super::agent_protocol::ProtocolError),
+    /// The real-time loop or its DAQ refused, in its words.
+    #[error("{0}")]
+    Loop(String),
+    #[error("--board-watchdog-ms ({watchdog_ms} ms) must be longer than --serial-reply-timeout-us ({reply_timeout_us} us)")]
+    SerialTiming {
+        watchdog_ms: u16,
+        reply_timeout_us: u32,
+    },
+    #[error("homing failed: {0}")]
+    HomingFailed(String),
+    #[error("homing did not finish in time")]
+    HomingTimeout,
+}
+
 /// A rig's real-time loop seen from the scheduler. Calls never block long: the
 /// loop itself runs elsewhere (its own thread, at the control rate).
 pub trait RigDriver: Send {
     /// Arm and start a run.
-    fn start(&mut self, exp: &Experiment) -> Result<(), String>;
+    fn start(&mut self, exp: &Experiment) -> Result<(), DriverError>;
     /// Stop the run now: the force goes to zero.
     fn abort(&mut self);
     /// Prove the scheduler is alive; a loop not fed for a while stops the run.
@@ -98,9 +128,9 @@ impl Default for EmulatedRig {
 }
 
 impl RigDriver for EmulatedRig {
-    fn start(&mut self, exp: &Experiment) -> Result<(), String> {
+    fn start(&mut self, exp: &Experiment) -> Result<(), DriverError> {
         if self.run.as_ref().is_some_and(|r| !r.reported) {
-            return Err("a run is in progress".into());
+            return Err(DriverError::Busy);
         }
         let res = simulate(exp);
         let rec = &res.recording;

@@ -11,9 +11,9 @@
 //! end (or of the link's loss, if later).
 
 use super::agent_protocol::{
-    self as proto, AgentMsg, Capabilities, Hello, JobSpec, RunEnd, ServerMsg,
+    self as proto, AgentMsg, Capabilities, Hello, JobSpec, ProtocolError, RunEnd, ServerMsg,
 };
-use super::driver::{DriverEvent, RigDriver, Sample};
+use super::driver::{DriverError, DriverEvent, RigDriver, Sample};
 use crate::lab::limits::MAX_DURATION_S;
 use rt_loop::sim::Experiment;
 use serde::Serialize;
@@ -21,6 +21,21 @@ use std::collections::VecDeque;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
+
+/// What is wrong with a link or with a message on it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LinkError {
+    #[error("the link was replaced")]
+    Replaced,
+    #[error("nothing heard from the agent for {0} s")]
+    Silent(u64),
+    #[error("hello was already said on this link")]
+    HelloAgain,
+    #[error("`end.samples`: more samples than any run holds")]
+    TooManySamples,
+    #[error(transparent)]
+    Protocol(#[from] ProtocolError),
+}
 
 /// How long the server waits for the agent to come back to a run it was running.
 pub const RESUME_GRACE: Duration = Duration::from_secs(10);
@@ -299,16 +314,13 @@ impl AgentLink {
 
     /// The heartbeat, every [`proto::HEARTBEAT`]: ping the agent, or give up on a
     /// link that has been silent too long.
-    pub fn tick(&self, conn: u64) -> Result<(), String> {
+    pub fn tick(&self, conn: u64) -> Result<(), LinkError> {
         let mut st = self.lock();
         let Some(c) = st.conn.as_ref().filter(|c| c.id == conn) else {
-            return Err("the link was replaced".into());
+            return Err(LinkError::Replaced);
         };
         if c.last_heard.elapsed() > proto::LINK_TIMEOUT {
-            return Err(format!(
-                "nothing heard from the agent for {} s",
-                proto::LINK_TIMEOUT.as_secs()
-            ));
+            return Err(LinkError::Silent(proto::LINK_TIMEOUT.as_secs()));
         }
         let seq = st.ping.map_or(1, |(s, _)| s + 1);
         st.ping = Some((seq, Instant::now()));
@@ -318,16 +330,16 @@ impl AgentLink {
 
     /// A text frame from the agent on connection `conn`; `Err` names what is wrong
     /// with it (the link stays up).
-    pub fn on_text(&self, conn: u64, text: &str) -> Result<(), String> {
+    pub fn on_text(&self, conn: u64, text: &str) -> Result<(), LinkError> {
         let msg: AgentMsg = proto::parse(text)?;
         let mut st = self.lock();
         let st = &mut *st;
         match st.conn.as_mut().filter(|c| c.id == conn) {
             Some(c) => c.last_heard = Instant::now(),
-            None => return Err("the link was replaced".into()),
+            None => return Err(LinkError::Replaced),
         }
         match msg {
-            AgentMsg::Hello(_) => return Err("hello was already said on this link".into()),
+            AgentMsg::Hello(_) => return Err(LinkError::HelloAgain),
             AgentMsg::Pong { seq } => {
                 if let Some((s, at)) = st.ping.filter(|(s, _)| *s == seq) {
                     st.view.rtt_ms = Some((at.elapsed().as_secs_f64() * 1e5).round() / 100.0);
@@ -348,7 +360,7 @@ impl AgentLink {
             }
             AgentMsg::Finished { run, end } => {
                 if end.samples > (MAX_DURATION_S * 1e4) as u64 {
-                    return Err("`end.samples`: more samples than any run holds".into());
+                    return Err(LinkError::TooManySamples);
                 }
                 match st.run.as_mut().filter(|r| r.run == run) {
                     Some(r) => {
@@ -373,12 +385,12 @@ impl AgentLink {
     }
 
     /// A binary frame (a sample batch) from the agent on connection `conn`.
-    pub fn on_binary(&self, conn: u64, bytes: &[u8]) -> Result<(), String> {
+    pub fn on_binary(&self, conn: u64, bytes: &[u8]) -> Result<(), LinkError> {
         let mut st = self.lock();
         let st = &mut *st;
         match st.conn.as_mut().filter(|c| c.id == conn) {
             Some(c) => c.last_heard = Instant::now(),
-            None => return Err("the link was replaced".into()),
+            None => return Err(LinkError::Replaced),
         }
         st.scratch.clear();
         let h = proto::decode_batch(bytes, &mut st.scratch)?;
@@ -434,14 +446,14 @@ impl RemoteRig {
 }
 
 impl RigDriver for RemoteRig {
-    fn start(&mut self, exp: &Experiment) -> Result<(), String> {
+    fn start(&mut self, exp: &Experiment) -> Result<(), DriverError> {
         let job = JobSpec::of(exp, super::rt_rig::supervisor())?;
         let mut st = self.link.lock();
         if st.conn.is_none() {
-            return Err("the rig's agent is not connected".into());
+            return Err(DriverError::NotConnected);
         }
         if st.run.is_some() {
-            return Err("a run is in progress".into());
+            return Err(DriverError::Busy);
         }
         let run = rand::random::<u64>() >> 11; // exact in a JSON number
         let now = Instant::now();
@@ -477,22 +489,22 @@ impl RigDriver for RemoteRig {
                 }) => {
                     let why = why.clone();
                     st.run = None;
-                    return Err(why);
+                    return Err(DriverError::Refused(why));
                 }
                 _ => {}
             }
             let left = deadline.saturating_duration_since(Instant::now());
             if st.conn.is_none() || left.is_zero() {
                 let why = if st.conn.is_none() {
-                    "the link to the rig's agent dropped before the run started"
+                    DriverError::LinkDropped
                 } else {
-                    "the rig's agent did not start the run in time"
+                    DriverError::StartTimeout
                 };
                 if st.conn.is_some() {
                     AgentLink::send(&st, &ServerMsg::Abort { run });
                 }
                 st.run = None;
-                return Err(why.into());
+                return Err(why);
             }
             st = self
                 .link

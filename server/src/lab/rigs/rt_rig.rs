@@ -3,7 +3,7 @@
 //! interface board. The supervisor's limits are the lab's (soft limit, fall limit).
 
 use super::driver::Stopped;
-use super::driver::{DriverEvent, RigDriver, Sample};
+use super::driver::{DriverError, DriverEvent, RigDriver, Sample};
 use crate::lab::limits::{FALL_LIMIT_RAD, MAX_DURATION_S, SOFT_LIMIT_M};
 use rt_loop::daq::serial::{SerialConfig, SerialDaq};
 use rt_loop::daq::sim::SimDaq;
@@ -43,12 +43,12 @@ pub struct SerialTiming {
 
 impl SerialTiming {
     /// The serial configuration for `device`.
-    pub fn config(&self, device: &str) -> Result<SerialConfig, String> {
+    pub fn config(&self, device: &str) -> Result<SerialConfig, DriverError> {
         if u64::from(self.board_watchdog_ms) * 1000 <= u64::from(self.reply_timeout_us) {
-            return Err(format!(
-                "--board-watchdog-ms ({} ms) must be longer than --serial-reply-timeout-us ({} us)",
-                self.board_watchdog_ms, self.reply_timeout_us
-            ));
+            return Err(DriverError::SerialTiming {
+                watchdog_ms: self.board_watchdog_ms,
+                reply_timeout_us: self.reply_timeout_us,
+            });
         }
         Ok(SerialConfig {
             path: device.to_string(),
@@ -76,7 +76,7 @@ pub struct RtRig {
 
 impl RtRig {
     /// Start the loop on `daq`.
-    pub fn spawn(daq: Box<dyn Daq>, params: RigParams) -> Result<Self, String> {
+    pub fn spawn(daq: Box<dyn Daq>, params: RigParams) -> Result<Self, DriverError> {
         Self::spawn_with(daq, params, loop_config())
     }
 
@@ -85,8 +85,9 @@ impl RtRig {
         daq: Box<dyn Daq>,
         params: RigParams,
         cfg: LoopConfig,
-    ) -> Result<Self, String> {
-        let handle = RigHandle::spawn(daq, params, cfg).map_err(|e| e.to_string())?;
+    ) -> Result<Self, DriverError> {
+        let handle =
+            RigHandle::spawn(daq, params, cfg).map_err(|e| DriverError::Loop(e.to_string()))?;
         Ok(Self {
             handle,
             buf: Vec::with_capacity(4096),
@@ -99,7 +100,7 @@ impl RtRig {
         params: &RigParams,
         effects: Effects,
         cfg: LoopConfig,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, DriverError> {
         Self::spawn_with(
             Box::new(SimDaq::new(params.clone(), effects)),
             params.clone(),
@@ -113,8 +114,8 @@ impl RtRig {
         serial: SerialConfig,
         params: &RigParams,
         cfg: LoopConfig,
-    ) -> Result<Self, String> {
-        let daq = SerialDaq::open(serial, params).map_err(|e| e.to_string())?;
+    ) -> Result<Self, DriverError> {
+        let daq = SerialDaq::open(serial, params).map_err(|e| DriverError::Loop(e.to_string()))?;
         let mut rig = Self::spawn_with(Box::new(daq), params.clone(), cfg)?;
         rig.home_if_needed()?;
         Ok(rig)
@@ -122,21 +123,25 @@ impl RtRig {
 
     /// Start a run under the supervisor `sup` (the agent's: the stricter of the
     /// server's limits and its own).
-    pub fn start_with(&mut self, exp: &Experiment, sup: SupervisorConfig) -> Result<(), String> {
+    pub fn start_with(
+        &mut self,
+        exp: &Experiment,
+        sup: SupervisorConfig,
+    ) -> Result<(), DriverError> {
         let id = self
             .handle
             .start(RunSpec {
                 experiment: exp.clone(),
                 supervisor: sup,
             })
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| DriverError::Loop(e.to_string()))?;
         self.run = Some(id);
         Ok(())
     }
 
     /// Find the track's zero on the limit switch if the rig needs it (blocking, a
     /// few seconds). Done before the rig takes jobs.
-    pub fn home_if_needed(&mut self) -> Result<(), String> {
+    pub fn home_if_needed(&mut self) -> Result<(), DriverError> {
         if !self.handle.needs_homing() || self.handle.is_homed() {
             return Ok(());
         }
@@ -144,7 +149,7 @@ impl RtRig {
         let id = self
             .handle
             .home(cfg, SupervisorConfig::default())
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| DriverError::Loop(e.to_string()))?;
         let deadline = Instant::now() + Duration::from_secs_f64(cfg.timeout_s + 5.0);
         while Instant::now() < deadline {
             self.handle.feed_watchdog();
@@ -155,7 +160,7 @@ impl RtRig {
                     if run_id == id {
                         return match reason {
                             StopReason::Completed if self.handle.is_homed() => Ok(()),
-                            other => Err(format!("homing failed: {other:?}")),
+                            other => Err(DriverError::HomingFailed(format!("{other:?}"))),
                         };
                     }
                 }
@@ -163,12 +168,12 @@ impl RtRig {
             std::thread::sleep(Duration::from_millis(10));
         }
         self.handle.abort();
-        Err("homing did not finish in time".into())
+        Err(DriverError::HomingTimeout)
     }
 }
 
 impl RigDriver for RtRig {
-    fn start(&mut self, exp: &Experiment) -> Result<(), String> {
+    fn start(&mut self, exp: &Experiment) -> Result<(), DriverError> {
         self.start_with(exp, supervisor())
     }
 
