@@ -84,7 +84,7 @@ fn print_report(r: &Report) {
     println!(
         "{} run, {:.3} s, pendulum measured from {}",
         m.configuration.name(),
-        m.duration_s,
+        m.run.duration_s,
         m.pendulum_reference
     );
     for s in &m.steps {
@@ -107,8 +107,11 @@ fn print_report(r: &Report) {
         ("pendulum_max_dev_rad", opt(m.pendulum_max_dev_rad, "rad")),
         ("pendulum_rms_dev_rad", opt(m.pendulum_rms_dev_rad, "rad")),
         ("force_rms_n", opt(Some(m.force_rms_n), "N")),
-        ("force_peak_n", opt(Some(m.force_peak_n), "N")),
-        ("saturation_fraction", opt(Some(m.saturation_fraction), "")),
+        ("force_peak_n", opt(Some(m.run.force_peak_n), "N")),
+        (
+            "saturation_fraction",
+            opt(Some(m.run.saturation_fraction), ""),
+        ),
         ("lqr_cost", opt(m.lqr_cost, "")),
         ("recovery_time_s", opt(m.recovery_time_s, "s")),
         ("time_to_upright_s", opt(m.time_to_upright_s, "s")),

@@ -188,11 +188,11 @@ fn saturated_ramp_force_metrics() {
     );
     let m = compute(&rec, &ctx(MetricSettings::default())).unwrap();
     assert!(
-        (m.saturation_fraction - 0.5).abs() < 2.0 / rec.len() as f64,
+        (m.run.saturation_fraction - 0.5).abs() < 2.0 / rec.len() as f64,
         "{}",
-        m.saturation_fraction
+        m.run.saturation_fraction
     );
-    assert_eq!(m.force_peak_n, 15.0);
+    assert_eq!(m.run.force_peak_n, 15.0);
     assert!(
         (m.force_rms_n - 150f64.sqrt()).abs() / 150f64.sqrt() < 1e-3,
         "{}",

@@ -76,7 +76,7 @@ fn gantry_settles_in_about_two_seconds_to_a_five_percent_band() {
     assert!(dev < 0.05, "pendulum {dev} rad");
     assert_eq!(m.pendulum_reference, "down");
     assert!(!m.supervisor_stopped);
-    assert!(m.saturation_fraction < 0.01);
+    assert!(m.run.saturation_fraction < 0.01);
 }
 
 #[test]

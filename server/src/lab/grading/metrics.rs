@@ -311,13 +311,88 @@ pub struct StepMetrics {
     pub steady_state_error_m: f64,
 }
 
+/// What every run is summed up by: a job shows it as its `metrics`, a grade's
+/// metrics hold it. Rows written before the names were shared say `max_abs_u_n`
+/// and `saturated_fraction`; grades written before hold only the force and the
+/// duration (the rest reads as 0).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct RunMetrics {
+    #[serde(default)]
+    pub samples: usize,
+    /// Recording length (s).
+    pub duration_s: f64,
+    /// Largest |x| (m).
+    #[serde(default)]
+    pub max_abs_x_m: f64,
+    /// Largest angle from the configuration's equilibrium (rad); for the swing-up,
+    /// from upright over the last quarter of the run.
+    #[serde(default)]
+    pub max_abs_angle_rad: f64,
+    /// RMS of r - x (m).
+    #[serde(default)]
+    pub rms_tracking_error_m: f64,
+    /// `max |u|` (N).
+    #[serde(alias = "max_abs_u_n")]
+    pub force_peak_n: f64,
+    /// Fraction of samples with `|u| >= force_limit - tolerance`.
+    #[serde(alias = "saturated_fraction")]
+    pub saturation_fraction: f64,
+    /// End-stop impacts (simulated runs; 0 where unknown).
+    #[serde(default)]
+    pub stop_hits: u32,
+}
+
+impl RunMetrics {
+    /// The summary of `rec`: a sample is saturated when `|u| >= force_limit_n -
+    /// tolerance_n`.
+    pub fn of(
+        rec: &Recording,
+        configuration: Configuration,
+        force_limit_n: f64,
+        tolerance_n: f64,
+        stop_hits: u32,
+    ) -> Self {
+        let n = rec.len();
+        let (from, eq) = match configuration {
+            Configuration::SwingUp => (n - n / 4, PI),
+            c => (0, c.theta_equilibrium()),
+        };
+        let angle = rec.theta[from.min(n)..]
+            .iter()
+            .map(|th| wrap_pi(th - eq).abs())
+            .fold(0.0, f64::max);
+        let err2: f64 = match &rec.r {
+            Some(r) => r.iter().zip(&rec.x).map(|(r, x)| (r - x) * (r - x)).sum(),
+            None => rec.x.iter().map(|x| x * x).sum(),
+        };
+        let sat = rec
+            .u
+            .iter()
+            .filter(|u| u.abs() >= force_limit_n - tolerance_n)
+            .count();
+        let per_sample = |v: f64| if n > 0 { v / n as f64 } else { 0.0 };
+        Self {
+            samples: n,
+            duration_s: rec.duration(),
+            max_abs_x_m: rec.x.iter().fold(0.0, |a, x| a.max(x.abs())),
+            max_abs_angle_rad: angle,
+            rms_tracking_error_m: per_sample(err2).sqrt(),
+            force_peak_n: rec.u.iter().fold(0.0, |a, u| a.max(u.abs())),
+            saturation_fraction: per_sample(sat as f64),
+            stop_hits,
+        }
+    }
+}
+
 /// The metrics of a recording. `None` means "does not apply" or "never happened";
 /// `Metrics::value` says which.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     pub configuration: Configuration,
-    /// Recording length (s).
-    pub duration_s: f64,
+    /// The run's summary (the duration is the whole recording's, the rest up to a
+    /// supervisor stop).
+    #[serde(flatten)]
+    pub run: RunMetrics,
     /// Each reference step, in time order.
     pub steps: Vec<StepMetrics>,
     /// The settling band used (fraction of the step size).
@@ -340,10 +415,6 @@ pub struct Metrics {
     pub pendulum_rms_dev_rad: Option<f64>,
     /// `sqrt(mean u^2)` (N).
     pub force_rms_n: f64,
-    /// `max |u|` (N).
-    pub force_peak_n: f64,
-    /// Fraction of samples with `|u| >= force_limit - tolerance`.
-    pub saturation_fraction: f64,
     /// `J = int (e^T Q e + R u^2) dt` (eq. 24) over the recording, `e` the augmented
     /// state's deviation from the closed loop's equilibrium at the current reference:
     /// `e = [x - r, xd, theta - theta_eq, thd, w - w*]`, `w = int (r - x) dt` as the
@@ -402,8 +473,8 @@ impl Metrics {
                 self.pendulum_rms_dev_rad.ok_or(NoValue::NeverUpright)?
             }
             MetricName::ForceRmsN => self.force_rms_n,
-            MetricName::ForcePeakN => self.force_peak_n,
-            MetricName::SaturationFraction => self.saturation_fraction,
+            MetricName::ForcePeakN => self.run.force_peak_n,
+            MetricName::SaturationFraction => self.run.saturation_fraction,
             MetricName::LqrCost => self.lqr_cost.ok_or(NoValue::NoWeights)?,
             MetricName::RecoveryTimeS => self.recovery_time_s.ok_or({
                 if self.disturbance.is_none() {
@@ -546,7 +617,7 @@ pub fn compute(rec: &Recording, ctx: &MetricContext) -> Result<Metrics, GradeErr
         Some(ts) if rec.t.last().is_some_and(|&l| l > ts) => {
             let n = rec.t.partition_point(|&t| t <= ts).max(1);
             let mut m = compute_samples(&truncate(rec, n), ctx, stop.clone())?;
-            m.duration_s = rec.duration();
+            m.run.duration_s = rec.duration();
             Ok(m)
         }
         _ => compute_samples(rec, ctx, stop),
@@ -628,11 +699,7 @@ fn compute_samples(
     };
 
     let limit = ctx.force_limit_n.unwrap_or(15.0);
-    let saturated = rec
-        .u
-        .iter()
-        .filter(|u| u.abs() >= limit - settings.saturation_tolerance_n)
-        .count();
+    let run = RunMetrics::of(rec, cfg, limit, settings.saturation_tolerance_n, 0);
 
     let lqr_cost = settings.lqr()?.map(|w| lqr_cost(rec, &r, theta_eq, &w));
 
@@ -659,7 +726,7 @@ fn compute_samples(
 
     Ok(Metrics {
         configuration: cfg,
-        duration_s: rec.duration(),
+        run,
         steps: step_ms,
         settling_band: settings.settling_band,
         settling_time_s,
@@ -670,8 +737,6 @@ fn compute_samples(
         pendulum_max_dev_rad,
         pendulum_rms_dev_rad,
         force_rms_n: rms(&rec.u),
-        force_peak_n: rec.u.iter().fold(0.0_f64, |a, v| a.max(v.abs())),
-        saturation_fraction: saturated as f64 / n as f64,
         lqr_cost,
         recovery_time_s,
         disturbance,

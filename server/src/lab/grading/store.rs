@@ -6,7 +6,7 @@ use super::score::Score;
 use super::Report;
 use crate::db;
 use crate::lab::error::{ApiError, ApiResult};
-use crate::lab::jobs::JobStatus;
+use crate::lab::job_status::JobStatus;
 use serde::Serialize;
 use sqlx::SqlitePool;
 
