@@ -6,7 +6,7 @@
 use crate::http::error::parse_json;
 use crate::http::page::Page;
 use crate::http::state::AppState;
-use crate::lab::accounts::{CurrentUser, Role};
+use crate::lab::accounts::{users, CurrentUser, Role};
 use crate::lab::courses::{self, CourseAccess as Access};
 use crate::lab::error::{ApiError, ApiResult};
 use crate::lab::events;
@@ -629,11 +629,9 @@ async fn student_rows(
     name: &str,
     page: Option<Page>,
 ) -> ApiResult<Vec<Value>> {
-    let sid: Option<i64> = sqlx::query_scalar("SELECT id FROM users WHERE name = ?")
-        .bind(name)
-        .fetch_optional(&st.db)
-        .await?;
-    let sid = sid.ok_or_else(|| ApiError::not_found("student"))?;
+    let (sid, _) = users::user_id_by_name(&st.db, name)
+        .await?
+        .ok_or_else(|| ApiError::not_found("student"))?;
     let mut out = Vec::new();
     let mut any_visible = sid == user.id || user.is_admin();
     for (course_id, instructor) in gdb::courses_of(&st.db, sid).await? {

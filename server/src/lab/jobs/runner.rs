@@ -111,13 +111,7 @@ async fn run_virtual(lab: &Lab, id: i64) -> ApiResult<()> {
 
 /// After a restart: queued virtual jobs run again, oldest first.
 pub async fn resume_virtual(lab: &Lab) -> ApiResult<()> {
-    let ids: Vec<i64> = sqlx::query_scalar(
-        "SELECT id FROM jobs WHERE target = 'virtual' AND status = ? ORDER BY id",
-    )
-    .bind(JobStatus::Queued)
-    .fetch_all(&lab.db)
-    .await?;
-    for id in ids {
+    for id in store::virtual_queued(&lab.db).await? {
         spawn_virtual(lab.clone(), id);
     }
     Ok(())

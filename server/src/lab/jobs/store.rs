@@ -213,6 +213,27 @@ pub fn list_sql(visible: Visible, by_status: bool) -> String {
     format!("{SELECT} WHERE j.id < ?1{who}{status} ORDER BY j.id DESC LIMIT ?4")
 }
 
+/// How many queued virtual jobs are older than job `id` (its place in the pool's queue).
+pub async fn virtual_queued_before(pool: &SqlitePool, id: i64) -> ApiResult<i64> {
+    Ok(sqlx::query_scalar(
+        "SELECT COUNT(*) FROM jobs WHERE target = 'virtual' AND status = ? AND id < ?",
+    )
+    .bind(JobStatus::Queued)
+    .bind(id)
+    .fetch_one(pool)
+    .await?)
+}
+
+/// The queued virtual jobs, oldest first.
+pub async fn virtual_queued(pool: &SqlitePool) -> ApiResult<Vec<i64>> {
+    Ok(sqlx::query_scalar(
+        "SELECT id FROM jobs WHERE target = 'virtual' AND status = ? ORDER BY id",
+    )
+    .bind(JobStatus::Queued)
+    .fetch_all(pool)
+    .await?)
+}
+
 /// Queued -> running. False if the job is no longer queued or (for a rig) another
 /// job runs there: the unique index refuses it, whatever the caller believed.
 pub async fn mark_running(pool: &SqlitePool, id: i64) -> ApiResult<bool> {

@@ -18,13 +18,7 @@ async fn queue_place(lab: &Lab, job: &JobRow) -> ApiResult<(Value, Value)> {
         return Ok((Value::Null, Value::Null));
     }
     let place = if job.target == "virtual" {
-        let ahead: i64 = sqlx::query_scalar(
-            "SELECT COUNT(*) FROM jobs WHERE target = 'virtual' AND status = ? AND id < ?",
-        )
-        .bind(JobStatus::Queued)
-        .bind(job.id)
-        .fetch_one(&lab.db)
-        .await?;
+        let ahead = store::virtual_queued_before(&lab.db, job.id).await?;
         // Virtual runs take well under their duration; the pool runs several at once.
         let workers = lab.config.virtual_workers.max(1) as f64;
         Some((ahead as usize, ahead as f64 * 0.5 / workers))
