@@ -124,19 +124,6 @@ pub async fn issue_credential(
     Ok(tokens::issue(db, user_id, kind, label, time::Duration::days(days)).await?)
 }
 
-/// The id and password hash of the account called `name`, if there is one.
-pub async fn password_hash_of(
-    db: &sqlx::SqlitePool,
-    name: &str,
-) -> ApiResult<Option<(i64, String)>> {
-    Ok(
-        sqlx::query_as("SELECT id, password_hash FROM users WHERE name = ?")
-            .bind(name)
-            .fetch_optional(db)
-            .await?,
-    )
-}
-
 /// Check a login: the account's id if `password` is right. An unknown name is
 /// checked against a dummy hash, so that it takes as long as a known one (no name
 /// oracle by timing). 503 (`busy`) when the password pool's queue is full.
@@ -145,7 +132,7 @@ pub async fn check_login(
     name: &str,
     password: &str,
 ) -> ApiResult<Option<i64>> {
-    let (id, hash) = password_hash_of(db, name).await?.unzip();
+    let (id, hash) = super::store::password_hash_of(db, name).await?.unzip();
     let ok = passwords::PasswordPool::global()
         .verify(password.to_string(), hash)
         .await?;

@@ -4,6 +4,7 @@
 pub mod credentials;
 pub mod login_throttle;
 pub mod passwords;
+pub mod store;
 pub mod tokens;
 pub mod users;
 
