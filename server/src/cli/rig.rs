@@ -42,11 +42,7 @@ fn add(a: AddArgs) -> anyhow::Result<()> {
             let pool = crate::db::open(&a.db)
                 .await
                 .with_context(|| format!("opening the database {}", a.db.display()))?;
-            let attached: Option<String> =
-                sqlx::query_scalar("SELECT attached FROM rigs WHERE name = ?")
-                    .bind(&a.name)
-                    .fetch_optional(&pool)
-                    .await?;
+            let attached = crate::lab::rigs::store::attached(&pool, &a.name).await?;
             if attached.as_deref() == Some("local") {
                 eprintln!(
                     "warning: rig `{}` was last attached to the server itself; a server that attaches it again ignores this token",

@@ -7,6 +7,7 @@ pub mod queue;
 pub mod remote;
 pub mod rt_rig;
 pub mod slots;
+pub mod store;
 pub mod tokens;
 
 use crate::lab::error::{ApiError, ApiResult};
