@@ -6,7 +6,7 @@
 use crate::http::error::parse_json;
 use crate::http::page::Page;
 use crate::http::state::AppState;
-use crate::lab::accounts::{CurrentUser, Role};
+use crate::lab::accounts::{users, CurrentUser, Role};
 use crate::lab::courses::{self, CourseAccess as Access};
 use crate::lab::error::{ApiError, ApiResult};
 use crate::lab::events;
@@ -104,9 +104,9 @@ struct PolicyQuery {
 fn policy_of(q: &PolicyQuery, default: Policy) -> ApiResult<Policy> {
     match q.gradebook.as_deref().or(q.policy.as_deref()) {
         None => Ok(default),
-        Some(s) => s
-            .parse()
-            .map_err(|e: String| ApiError::validation("gradebook", e)),
+        Some(s) => s.parse().map_err(|e: gradebook::UnknownPolicy| {
+            ApiError::validation("gradebook", e.to_string())
+        }),
     }
 }
 
@@ -476,7 +476,7 @@ async fn grade_attempt(st: &AppState, attempt_id: i64, first: bool) -> ApiResult
             .map_err(ApiError::internal)?;
             match r {
                 Ok(report) => g.report = Some(report),
-                Err(e) => g.error = Some(e),
+                Err(e) => g.error = Some(e.to_string()),
             }
         }
     }
@@ -629,11 +629,9 @@ async fn student_rows(
     name: &str,
     page: Option<Page>,
 ) -> ApiResult<Vec<Value>> {
-    let sid: Option<i64> = sqlx::query_scalar("SELECT id FROM users WHERE name = ?")
-        .bind(name)
-        .fetch_optional(&st.db)
-        .await?;
-    let sid = sid.ok_or_else(|| ApiError::not_found("student"))?;
+    let (sid, _) = users::user_id_by_name(&st.db, name)
+        .await?
+        .ok_or_else(|| ApiError::not_found("student"))?;
     let mut out = Vec::new();
     let mut any_visible = sid == user.id || user.is_admin();
     for (course_id, instructor) in gdb::courses_of(&st.db, sid).await? {

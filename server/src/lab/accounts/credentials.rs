@@ -32,14 +32,19 @@ impl Role {
     }
 }
 
+/// A role name that is none of the three.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown role `{0}` (student, instructor, admin)")]
+pub struct UnknownRole(pub String);
+
 impl std::str::FromStr for Role {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownRole;
+    fn from_str(s: &str) -> Result<Self, UnknownRole> {
         match s {
             "student" => Ok(Role::Student),
             "instructor" => Ok(Role::Instructor),
             "admin" => Ok(Role::Admin),
-            _ => Err(format!("unknown role `{s}` (student, instructor, admin)")),
+            _ => Err(UnknownRole(s.to_string())),
         }
     }
 }
@@ -119,19 +124,6 @@ pub async fn issue_credential(
     Ok(tokens::issue(db, user_id, kind, label, time::Duration::days(days)).await?)
 }
 
-/// The id and password hash of the account called `name`, if there is one.
-pub async fn password_hash_of(
-    db: &sqlx::SqlitePool,
-    name: &str,
-) -> ApiResult<Option<(i64, String)>> {
-    Ok(
-        sqlx::query_as("SELECT id, password_hash FROM users WHERE name = ?")
-            .bind(name)
-            .fetch_optional(db)
-            .await?,
-    )
-}
-
 /// Check a login: the account's id if `password` is right. An unknown name is
 /// checked against a dummy hash, so that it takes as long as a known one (no name
 /// oracle by timing). 503 (`busy`) when the password pool's queue is full.
@@ -140,7 +132,7 @@ pub async fn check_login(
     name: &str,
     password: &str,
 ) -> ApiResult<Option<i64>> {
-    let (id, hash) = password_hash_of(db, name).await?.unzip();
+    let (id, hash) = super::store::password_hash_of(db, name).await?.unzip();
     let ok = passwords::PasswordPool::global()
         .verify(password.to_string(), hash)
         .await?;

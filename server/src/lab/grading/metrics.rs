@@ -23,6 +23,7 @@
 //!   stop time included): what follows is the rig made safe (force zero), not the
 //!   controller's doing. `duration_s` stays the recording's length.
 
+use super::error::{GradeError, NoValue, WeightsError};
 use rt_loop::configuration::Configuration;
 use rt_loop::controller::wrap_pi;
 use rt_loop::estimator::SlopeEstimator;
@@ -134,18 +135,18 @@ impl LqrWeights {
     }
 
     /// `Q` from a diagonal (5 numbers) or a full matrix (5 rows of 5); the error says why.
-    pub fn from_rows(q: &QMatrix, r: f64) -> Result<Self, String> {
+    pub fn from_rows(q: &QMatrix, r: f64) -> Result<Self, WeightsError> {
         match q {
             QMatrix::Diagonal(d) => {
                 let d: [f64; 5] = d
                     .as_slice()
                     .try_into()
-                    .map_err(|_| format!("a diagonal Q has 5 entries, not {}", d.len()))?;
+                    .map_err(|_| WeightsError::DiagonalLength(d.len()))?;
                 Ok(Self::diagonal(d, r))
             }
             QMatrix::Full(rows) => {
                 if rows.len() != 5 || rows.iter().any(|row| row.len() != 5) {
-                    return Err("a full Q has 5 rows of 5 entries".into());
+                    return Err(WeightsError::FullShape);
                 }
                 let mut m = [[0.0; 5]; 5];
                 for (i, row) in rows.iter().enumerate() {
@@ -266,12 +267,12 @@ impl Default for MetricSettings {
 
 impl MetricSettings {
     /// The LQR weights, when both `lqr_q` and `lqr_r` are given and well formed.
-    pub fn lqr(&self) -> Result<Option<LqrWeights>, String> {
+    pub fn lqr(&self) -> Result<Option<LqrWeights>, WeightsError> {
         match (&self.lqr_q, self.lqr_r) {
             (Some(q), Some(r)) => LqrWeights::from_rows(q, r).map(Some),
             (None, None) => Ok(None),
-            (Some(_), None) => Err("lqr_q is given without lqr_r".into()),
-            (None, Some(_)) => Err("lqr_r is given without lqr_q".into()),
+            (Some(_), None) => Err(WeightsError::QWithoutR),
+            (None, Some(_)) => Err(WeightsError::RWithoutQ),
         }
     }
 }
@@ -310,13 +311,88 @@ pub struct StepMetrics {
     pub steady_state_error_m: f64,
 }
 
+/// What every run is summed up by: a job shows it as its `metrics`, a grade's
+/// metrics hold it. Rows written before the names were shared say `max_abs_u_n`
+/// and `saturated_fraction`; grades written before hold only the force and the
+/// duration (the rest reads as 0).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct RunMetrics {
+    #[serde(default)]
+    pub samples: usize,
+    /// Recording length (s).
+    pub duration_s: f64,
+    /// Largest |x| (m).
+    #[serde(default)]
+    pub max_abs_x_m: f64,
+    /// Largest angle from the configuration's equilibrium (rad); for the swing-up,
+    /// from upright over the last quarter of the run.
+    #[serde(default)]
+    pub max_abs_angle_rad: f64,
+    /// RMS of r - x (m).
+    #[serde(default)]
+    pub rms_tracking_error_m: f64,
+    /// `max |u|` (N).
+    #[serde(alias = "max_abs_u_n")]
+    pub force_peak_n: f64,
+    /// Fraction of samples with `|u| >= force_limit - tolerance`.
+    #[serde(alias = "saturated_fraction")]
+    pub saturation_fraction: f64,
+    /// End-stop impacts (simulated runs; 0 where unknown).
+    #[serde(default)]
+    pub stop_hits: u32,
+}
+
+impl RunMetrics {
+    /// The summary of `rec`: a sample is saturated when `|u| >= force_limit_n -
+    /// tolerance_n`.
+    pub fn of(
+        rec: &Recording,
+        configuration: Configuration,
+        force_limit_n: f64,
+        tolerance_n: f64,
+        stop_hits: u32,
+    ) -> Self {
+        let n = rec.len();
+        let (from, eq) = match configuration {
+            Configuration::SwingUp => (n - n / 4, PI),
+            c => (0, c.theta_equilibrium()),
+        };
+        let angle = rec.theta[from.min(n)..]
+            .iter()
+            .map(|th| wrap_pi(th - eq).abs())
+            .fold(0.0, f64::max);
+        let err2: f64 = match &rec.r {
+            Some(r) => r.iter().zip(&rec.x).map(|(r, x)| (r - x) * (r - x)).sum(),
+            None => rec.x.iter().map(|x| x * x).sum(),
+        };
+        let sat = rec
+            .u
+            .iter()
+            .filter(|u| u.abs() >= force_limit_n - tolerance_n)
+            .count();
+        let per_sample = |v: f64| if n > 0 { v / n as f64 } else { 0.0 };
+        Self {
+            samples: n,
+            duration_s: rec.duration(),
+            max_abs_x_m: rec.x.iter().fold(0.0, |a, x| a.max(x.abs())),
+            max_abs_angle_rad: angle,
+            rms_tracking_error_m: per_sample(err2).sqrt(),
+            force_peak_n: rec.u.iter().fold(0.0, |a, u| a.max(u.abs())),
+            saturation_fraction: per_sample(sat as f64),
+            stop_hits,
+        }
+    }
+}
+
 /// The metrics of a recording. `None` means "does not apply" or "never happened";
 /// `Metrics::value` says which.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     pub configuration: Configuration,
-    /// Recording length (s).
-    pub duration_s: f64,
+    /// The run's summary (the duration is the whole recording's, the rest up to a
+    /// supervisor stop).
+    #[serde(flatten)]
+    pub run: RunMetrics,
     /// Each reference step, in time order.
     pub steps: Vec<StepMetrics>,
     /// The settling band used (fraction of the step size).
@@ -339,10 +415,6 @@ pub struct Metrics {
     pub pendulum_rms_dev_rad: Option<f64>,
     /// `sqrt(mean u^2)` (N).
     pub force_rms_n: f64,
-    /// `max |u|` (N).
-    pub force_peak_n: f64,
-    /// Fraction of samples with `|u| >= force_limit - tolerance`.
-    pub saturation_fraction: f64,
     /// `J = int (e^T Q e + R u^2) dt` (eq. 24) over the recording, `e` the augmented
     /// state's deviation from the closed loop's equilibrium at the current reference:
     /// `e = [x - r, xd, theta - theta_eq, thd, w - w*]`, `w = int (r - x) dt` as the
@@ -370,59 +442,52 @@ pub struct Metrics {
 
 impl Metrics {
     /// The value a criterion sees (booleans as 1 or 0), or why there is none.
-    pub fn value(&self, name: MetricName) -> Result<f64, String> {
+    pub fn value(&self, name: MetricName) -> Result<f64, NoValue> {
         let b = |v: bool| if v { 1.0 } else { 0.0 };
         let unsettled = || {
             self.steps
                 .iter()
                 .find(|s| s.settling_time_s.is_none())
-                .map(|s| {
-                    format!(
-                        "the step at t = {:.3} s did not settle within the {} % band before t = {:.3} s",
-                        s.t,
-                        self.settling_band * 100.0,
-                        s.window_end_s
-                    )
+                .map(|s| NoValue::Unsettled {
+                    t: s.t,
+                    band_pct: self.settling_band * 100.0,
+                    window_end_s: s.window_end_s,
                 })
-                .unwrap_or_else(|| "the reference has no step".into())
+                .unwrap_or(NoValue::NoStep)
         };
         let v = match name {
             MetricName::SettlingTimeS => self.settling_time_s.ok_or_else(unsettled)?,
-            MetricName::OvershootPct => self.overshoot_pct.ok_or("the reference has no step")?,
-            MetricName::RiseTimeS => self.rise_time_s.ok_or_else(|| {
+            MetricName::OvershootPct => self.overshoot_pct.ok_or(NoValue::NoStep)?,
+            MetricName::RiseTimeS => self.rise_time_s.ok_or({
                 if self.steps.is_empty() {
-                    "the reference has no step".to_string()
+                    NoValue::NoStep
                 } else {
-                    "the cart never reached 90 % of a step".to_string()
+                    NoValue::NeverRose
                 }
             })?,
-            MetricName::SteadyStateErrorM => {
-                self.steady_state_error_m.ok_or("the recording is empty")?
+            MetricName::SteadyStateErrorM => self.steady_state_error_m.ok_or(NoValue::Empty)?,
+            MetricName::PendulumMaxDevRad => {
+                self.pendulum_max_dev_rad.ok_or(NoValue::NeverUpright)?
             }
-            MetricName::PendulumMaxDevRad => self
-                .pendulum_max_dev_rad
-                .ok_or("the pendulum never reached upright")?,
-            MetricName::PendulumRmsDevRad => self
-                .pendulum_rms_dev_rad
-                .ok_or("the pendulum never reached upright")?,
+            MetricName::PendulumRmsDevRad => {
+                self.pendulum_rms_dev_rad.ok_or(NoValue::NeverUpright)?
+            }
             MetricName::ForceRmsN => self.force_rms_n,
-            MetricName::ForcePeakN => self.force_peak_n,
-            MetricName::SaturationFraction => self.saturation_fraction,
-            MetricName::LqrCost => self.lqr_cost.ok_or("no Q and R were given")?,
-            MetricName::RecoveryTimeS => self.recovery_time_s.ok_or_else(|| {
+            MetricName::ForcePeakN => self.run.force_peak_n,
+            MetricName::SaturationFraction => self.run.saturation_fraction,
+            MetricName::LqrCost => self.lqr_cost.ok_or(NoValue::NoWeights)?,
+            MetricName::RecoveryTimeS => self.recovery_time_s.ok_or({
                 if self.disturbance.is_none() {
-                    "the run had no disturbance".to_string()
+                    NoValue::NoDisturbance
                 } else if self.supervisor_stopped {
-                    "the supervisor stopped the run before it recovered".to_string()
+                    NoValue::StoppedBeforeRecovery
                 } else {
-                    "the pendulum did not recover within the band".to_string()
+                    NoValue::NotRecovered
                 }
             })?,
             MetricName::SupervisorStopped => b(self.supervisor_stopped),
-            MetricName::TimeToUprightS => self
-                .time_to_upright_s
-                .ok_or("the pendulum never reached upright")?,
-            MetricName::StayedBalanced => b(self.stayed_balanced.ok_or("not a swing-up run")?),
+            MetricName::TimeToUprightS => self.time_to_upright_s.ok_or(NoValue::NeverUpright)?,
+            MetricName::StayedBalanced => b(self.stayed_balanced.ok_or(NoValue::NotSwingUp)?),
         };
         Ok(v)
     }
@@ -540,9 +605,9 @@ fn steady_error(x: &[f64], r: &[f64], i0: usize, end: usize) -> f64 {
 }
 
 /// Compute every metric of a recording.
-pub fn compute(rec: &Recording, ctx: &MetricContext) -> Result<Metrics, String> {
+pub fn compute(rec: &Recording, ctx: &MetricContext) -> Result<Metrics, GradeError> {
     if rec.is_empty() {
-        return Err("the recording has no samples".into());
+        return Err(GradeError::Empty);
     }
     let stop = ctx
         .stop
@@ -552,7 +617,7 @@ pub fn compute(rec: &Recording, ctx: &MetricContext) -> Result<Metrics, String> 
         Some(ts) if rec.t.last().is_some_and(|&l| l > ts) => {
             let n = rec.t.partition_point(|&t| t <= ts).max(1);
             let mut m = compute_samples(&truncate(rec, n), ctx, stop.clone())?;
-            m.duration_s = rec.duration();
+            m.run.duration_s = rec.duration();
             Ok(m)
         }
         _ => compute_samples(rec, ctx, stop),
@@ -579,7 +644,7 @@ fn compute_samples(
     rec: &Recording,
     ctx: &MetricContext,
     stop: Option<StopInfo>,
-) -> Result<Metrics, String> {
+) -> Result<Metrics, GradeError> {
     let cfg = rec.meta.configuration;
     let settings = &ctx.settings;
     let r = reference_samples(rec);
@@ -634,11 +699,7 @@ fn compute_samples(
     };
 
     let limit = ctx.force_limit_n.unwrap_or(15.0);
-    let saturated = rec
-        .u
-        .iter()
-        .filter(|u| u.abs() >= limit - settings.saturation_tolerance_n)
-        .count();
+    let run = RunMetrics::of(rec, cfg, limit, settings.saturation_tolerance_n, 0);
 
     let lqr_cost = settings.lqr()?.map(|w| lqr_cost(rec, &r, theta_eq, &w));
 
@@ -665,7 +726,7 @@ fn compute_samples(
 
     Ok(Metrics {
         configuration: cfg,
-        duration_s: rec.duration(),
+        run,
         steps: step_ms,
         settling_band: settings.settling_band,
         settling_time_s,
@@ -676,8 +737,6 @@ fn compute_samples(
         pendulum_max_dev_rad,
         pendulum_rms_dev_rad,
         force_rms_n: rms(&rec.u),
-        force_peak_n: rec.u.iter().fold(0.0_f64, |a, v| a.max(v.abs())),
-        saturation_fraction: saturated as f64 / n as f64,
         lqr_cost,
         recovery_time_s,
         disturbance,
