@@ -3,7 +3,7 @@
 //! layout) and, once the run is over, `run-RUN.end.json` (how it ended). A run
 //! without its end file was cut by the agent's own stop (a crash, `kill -9`).
 
-use crate::lab::rigs::agent_protocol::{RunEnd, SAMPLE_BYTES};
+use crate::lab::rigs::agent_protocol::{decode_sample, encode_sample, RunEnd, SAMPLE_BYTES};
 use crate::lab::rigs::driver::Sample;
 use anyhow::Context;
 use std::fs::{self, File, OpenOptions};
@@ -121,28 +121,9 @@ impl RunFile {
     /// Append samples (to the OS at once: a crash of the agent keeps them).
     pub fn append(&mut self, samples: &[Sample]) -> std::io::Result<()> {
         for s in samples {
-            for v in [s.t, s.x, s.theta, s.u, s.r, s.xd, s.thd] {
-                self.w.write_all(&v.to_le_bytes())?;
-            }
+            self.w.write_all(&encode_sample(s))?;
         }
         self.w.flush()
-    }
-}
-
-fn decode_sample(b: &[u8]) -> Sample {
-    let f = |i: usize| {
-        let mut a = [0u8; 8];
-        a.copy_from_slice(&b[i * 8..i * 8 + 8]);
-        f64::from_le_bytes(a)
-    };
-    Sample {
-        t: f(0),
-        x: f(1),
-        theta: f(2),
-        u: f(3),
-        r: f(4),
-        xd: f(5),
-        thd: f(6),
     }
 }
 

@@ -321,9 +321,38 @@ pub fn encode_batch(run: u64, from: u64, samples: &[Sample], out: &mut Vec<u8>) 
     out.extend_from_slice(&from.to_le_bytes());
     out.extend_from_slice(&(samples.len() as u16).to_le_bytes());
     for s in samples {
-        for v in [s.t, s.x, s.theta, s.u, s.r, s.xd, s.thd] {
-            out.extend_from_slice(&v.to_le_bytes());
-        }
+        out.extend_from_slice(&encode_sample(s));
+    }
+}
+
+/// One sample's bytes: its seven f64 little-endian, in the batch's order (also
+/// the agent's sample file).
+pub fn encode_sample(s: &Sample) -> [u8; SAMPLE_BYTES] {
+    let mut b = [0u8; SAMPLE_BYTES];
+    for (i, v) in [s.t, s.x, s.theta, s.u, s.r, s.xd, s.thd]
+        .iter()
+        .enumerate()
+    {
+        b[i * 8..i * 8 + 8].copy_from_slice(&v.to_le_bytes());
+    }
+    b
+}
+
+/// The sample in `b` (at least [`SAMPLE_BYTES`] long), as [`encode_sample`] wrote it.
+pub fn decode_sample(b: &[u8]) -> Sample {
+    let f = |i: usize| {
+        let mut a = [0u8; 8];
+        a.copy_from_slice(&b[i * 8..i * 8 + 8]);
+        f64::from_le_bytes(a)
+    };
+    Sample {
+        t: f(0),
+        x: f(1),
+        theta: f(2),
+        u: f(3),
+        r: f(4),
+        xd: f(5),
+        thd: f(6),
     }
 }
 
@@ -360,20 +389,7 @@ pub fn decode_batch(b: &[u8], out: &mut Vec<Sample>) -> Result<BatchHeader, Prot
     }
     let start = out.len();
     for chunk in b[BATCH_HEADER..].chunks_exact(SAMPLE_BYTES) {
-        let f = |i: usize| {
-            let mut a = [0u8; 8];
-            a.copy_from_slice(&chunk[i * 8..i * 8 + 8]);
-            f64::from_le_bytes(a)
-        };
-        let s = Sample {
-            t: f(0),
-            x: f(1),
-            theta: f(2),
-            u: f(3),
-            r: f(4),
-            xd: f(5),
-            thd: f(6),
-        };
+        let s = decode_sample(chunk);
         if ![s.t, s.x, s.theta, s.u, s.r, s.xd, s.thd]
             .iter()
             .all(|v| v.is_finite())
