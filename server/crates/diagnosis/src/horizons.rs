@@ -49,6 +49,29 @@ use nalgebra::{DMatrix, DVector};
 use rt_loop::RigParams;
 use std::ops::Range;
 
+/// The weighted sensitivity of the segment's `rows` to each move: one column per
+/// moved replay, `w (moved - base) / meas` per signal and row (0 where not finite).
+fn sensitivities(
+    base: &Prediction,
+    moved: &[Prediction],
+    signals: &[Signal],
+    rows: &[usize],
+    w: &[f64],
+    meas: &[f64],
+) -> DMatrix<f64> {
+    let mut j = DMatrix::<f64>::zeros(rows.len() * signals.len(), moved.len());
+    for (c, p) in moved.iter().enumerate() {
+        for (si, &sg) in signals.iter().enumerate() {
+            let (a, b) = (base.signal(sg), p.signal(sg));
+            for (ri, &k) in rows.iter().enumerate() {
+                let d = w[si * rows.len() + ri] * (b[k] - a[k]) / meas[si];
+                j[(si * rows.len() + ri, c)] = if d.is_finite() { d } else { 0.0 };
+            }
+        }
+    }
+    j
+}
+
 /// The ladder of horizons (s).
 pub const LADDER_S: [f64; 6] = [0.125, 0.25, 0.5, 1.0, 2.0, 4.0];
 
@@ -261,16 +284,7 @@ impl Horizon {
                 let wi = meas[si] / (meas[si] * meas[si] + c2).sqrt();
                 w[si * rows.len()..(si + 1) * rows.len()].fill(wi);
             }
-            let mut j = DMatrix::<f64>::zeros(m, sig.len());
-            for (c, p) in perturbed.iter().enumerate() {
-                for (si, &sg) in signals.iter().enumerate() {
-                    let (a, b) = (base.signal(sg), p.signal(sg));
-                    for (ri, &k) in rows.iter().enumerate() {
-                        let d = w[si * rows.len() + ri] * (b[k] - a[k]) / meas[si];
-                        j[(si * rows.len() + ri, c)] = if d.is_finite() { d } else { 0.0 };
-                    }
-                }
-            }
+            let j = sensitivities(&base, &perturbed, &signals, &rows, &w, &meas);
             let sc = stride.max(1) as f64;
             let mut a = j.transpose() * &j * sc;
             for i in 0..sig.len() {
@@ -280,16 +294,7 @@ impl Horizon {
                 Some(inv) => inv * j.transpose() * sc,
                 None => DMatrix::zeros(sig.len(), m),
             };
-            let mut g = DMatrix::<f64>::zeros(m, nuis.len());
-            for (c, p) in nuis.iter().enumerate() {
-                for (si, &sg) in signals.iter().enumerate() {
-                    let (a, b) = (base.signal(sg), p.signal(sg));
-                    for (ri, &k) in rows.iter().enumerate() {
-                        let d = w[si * rows.len() + ri] * (b[k] - a[k]) / meas[si];
-                        g[(si * rows.len() + ri, c)] = if d.is_finite() { d } else { 0.0 };
-                    }
-                }
-            }
+            let g = sensitivities(&base, &nuis, &signals, &rows, &w, &meas);
             let pg = &g - &j * (&k * &g);
             let mg = pg * sc;
             segs.push(Segment {
