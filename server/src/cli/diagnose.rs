@@ -48,11 +48,15 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = NuisanceMode::Both)]
     pub nuisance: NuisanceMode,
     /// With multiple shooting, fit and compare on the ladder's refined horizons
-    /// (start states and declared parameters fitted as nuisance) instead of the
-    /// raw 0.25 s shooting (experimental: more effects named near the detection
-    /// limit, and false mismatches on some clean inverted runs).
-    #[arg(long)]
+    /// (start states and declared parameters fitted as nuisance): the default,
+    /// accepted for scripts written when it was not.
+    #[arg(long, conflicts_with = "raw_shooting")]
     pub refined_horizons: bool,
+    /// With multiple shooting, fit and compare on the raw 0.25 s predictions from
+    /// the measured states instead of the refined horizons (faster, and blind to
+    /// effects near the detection limit).
+    #[arg(long)]
+    pub raw_shooting: bool,
 }
 
 /// Which generated truths the benchmark scores.
@@ -77,7 +81,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let opts = Options {
         train_fraction: args.train_fraction,
         max_effects: args.max_effects.max(1),
-        refined_horizons: args.refined_horizons,
+        refined_horizons: !args.raw_shooting,
         ..Options::default()
     };
     if let Some(n) = args.generated {

@@ -2,7 +2,8 @@
 //! report to `OUT/NAME.report.json` (with the key and sidecar copied beside it, for
 //! `score_diagnosis.py OUT NAME...`) and print the candidate ranking and wall time.
 //! `cargo run --release -p diagnosis --example edge_run -- OUT [NAME...]`
-//! (`DIR=...` reads another folder, `DIAG_REFINED=1` fits on the refined horizons).
+//! (`DIR=...` reads another folder, `DIAG_RAW=1` fits on the raw 0.25 s shooting
+//! instead of the refined horizons, `DIAG_SUBSTEPS=n` sets the replays' RK4 substeps).
 
 use diagnosis::{diagnose, Options};
 use rt_loop::recording::Recording;
@@ -48,7 +49,11 @@ fn main() {
         };
         let t0 = Instant::now();
         let opts = Options {
-            refined_horizons: std::env::var("DIAG_REFINED").is_ok_and(|v| v == "1"),
+            refined_horizons: !std::env::var("DIAG_RAW").is_ok_and(|v| v == "1"),
+            substeps: std::env::var("DIAG_SUBSTEPS")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(Options::default().substeps),
             ..Options::default()
         };
         let o = match diagnose(&rec, &RigParams::default(), &opts, &|_, _| {}) {

@@ -400,6 +400,12 @@ pub fn structural_look_alike(a: &str, b: &str, data: &Data) -> bool {
     // A delay and a first-order lag of the same time act alike within a closed
     // loop's bandwidth (exp(-s tau) = 1 / (1 + s tau) to first order in s tau).
     (data.controller.is_some() && pair("actuator_delay", "actuator_lag"))
+        // Within a closed loop that holds the cart near rest, the command and the
+        // cart's velocity share their sign most of the time, so a dead zone that
+        // takes `w sgn(u)` off the command and a Coulomb friction `Fc sgn(v)` take
+        // nearly the same force off the cart (both also hold it at rest below their
+        // threshold); a coast-down separates them (see `separating_experiment`).
+        || (data.controller.is_some() && pair("actuator_deadzone", "cart_coulomb_friction"))
         || (unforced && data.has_angle && pair("angle_sensor_offset", "track_tilt"))
         || (data.configuration == Configuration::CartOnly && pair("force_offset", "track_tilt"))
 }
@@ -446,7 +452,9 @@ pub fn separating_experiment(a: &str, b: &str, data: &Data) -> Option<String> {
         return Some(
             "slow constant-velocity moves over the whole track in both directions: a \
              Coulomb friction opposes motion everywhere, a rough spot at one place, a \
-             dead zone acts on small commands even while the cart moves"
+             dead zone acts on small commands even while the cart moves; or a \
+             coast-down (the cart pushed, then the command held at zero): a Coulomb \
+             friction brakes it at Fc / M, a dead zone adds no braking"
                 .into(),
         );
     }

@@ -42,6 +42,8 @@ pub struct Budget {
     pub max_iterations: usize,
     /// Whether to scan the parameters marked `scan` before the descent.
     pub scan: bool,
+    /// Descents from other local minima of the scan besides its best.
+    pub extra_starts: usize,
 }
 
 impl Default for Budget {
@@ -49,6 +51,7 @@ impl Default for Budget {
         Self {
             max_iterations: 10,
             scan: true,
+            extra_starts: EXTRA_STARTS,
         }
     }
 }
@@ -86,7 +89,7 @@ pub fn fit(
     };
     let z0: Vec<f64> = params.iter().zip(start).map(|(p, &v)| to_z(p, v)).collect();
     let starts = if budget.scan {
-        scan(params, z0, &mut eval)
+        scan(params, z0, budget.extra_starts, &mut eval)
     } else {
         let r = eval(&z0);
         vec![(sum_sq(&r), z0, r)]
@@ -109,9 +112,14 @@ pub fn fit(
 type Point = (f64, Vec<f64>, Vec<f64>);
 
 /// Coarse scans, one parameter after another (each at the best value of the ones
-/// before), from `z`: the best point first, then up to [`EXTRA_STARTS`] other local
+/// before), from `z`: the best point first, then up to `extra_starts` other local
 /// minima of the first scanned parameter's profile.
-fn scan(params: &[Param], mut z: Vec<f64>, eval: &mut dyn FnMut(&[f64]) -> Vec<f64>) -> Vec<Point> {
+fn scan(
+    params: &[Param],
+    mut z: Vec<f64>,
+    extra_starts: usize,
+    eval: &mut dyn FnMut(&[f64]) -> Vec<f64>,
+) -> Vec<Point> {
     let r = eval(&z);
     let mut cost = sum_sq(&r);
     let mut best_r = r;
@@ -144,7 +152,7 @@ fn scan(params: &[Param], mut z: Vec<f64>, eval: &mut dyn FnMut(&[f64]) -> Vec<f
                 .map(|j| &profile[j])
                 .collect();
             minima.sort_by(|a, b| a.0.total_cmp(&b.0));
-            others = minima.into_iter().take(EXTRA_STARTS).cloned().collect();
+            others = minima.into_iter().take(extra_starts).cloned().collect();
         }
         if profile[k].0 < cost {
             cost = profile[k].0;
@@ -265,6 +273,7 @@ mod tests {
             Budget {
                 max_iterations: 40,
                 scan: true,
+                ..Budget::default()
             },
             &res,
         );

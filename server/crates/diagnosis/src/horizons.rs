@@ -97,6 +97,9 @@ pub const LONGEST_OPEN_S: f64 = 0.5;
 /// window, and fast transients bias it beyond that.
 pub const PRIOR_WIDTH: f64 = 2.0;
 
+/// Training segments from which a fit replays only every other one.
+pub const SPARSE_FROM: usize = 16;
+
 /// Integrator of the floor's reference replay: this many times finer.
 pub const FINER: u32 = 4;
 
@@ -464,12 +467,34 @@ impl Horizon {
         range: Range<usize>,
         robust: Option<f64>,
     ) -> Vec<f64> {
+        self.residuals_on(data, p, &self.inside(&range), robust)
+    }
+
+    /// The segments inside `range` a fit replays: every other one where there are
+    /// at least [`SPARSE_FROM`] (half the replays; the start states of the others
+    /// would be fitted anyway and add only their own noise's share of information),
+    /// else all.
+    pub fn fit_segments(&self, range: Range<usize>) -> Vec<usize> {
         let idx = self.inside(&range);
+        if idx.len() < SPARSE_FROM {
+            return idx;
+        }
+        idx.into_iter().filter(|i| i % 2 == 0).collect()
+    }
+
+    /// As [`Horizon::residuals`], on the segments `idx`.
+    pub fn residuals_on(
+        &self,
+        data: &Data,
+        p: &Prediction,
+        idx: &[usize],
+        robust: Option<f64>,
+    ) -> Vec<f64> {
         let raws: Vec<DVector<f64>> = idx
             .iter()
             .map(|&i| self.raw(data, p, &self.segs[i]))
             .collect();
-        let nu = self.nuisance_of(&idx, &raws);
+        let nu = self.nuisance_of(idx, &raws);
         let mut out = Vec::new();
         for (&i, r) in idx.iter().zip(raws) {
             let r = self.in_floors(&self.segs[i], refine(&self.segs[i], r, &nu));

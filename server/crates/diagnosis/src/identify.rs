@@ -108,6 +108,7 @@ fn fit_params(
         Budget {
             max_iterations: 25,
             scan: false,
+            ..Budget::default()
         },
         &resid,
     );

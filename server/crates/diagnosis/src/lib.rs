@@ -60,9 +60,9 @@ pub struct Options {
     /// With multiple shooting, fit and compare on the ladder's refined horizons
     /// (start states and declared parameters fitted as nuisance, `horizons`) rather
     /// than on the raw 0.25 s shooting; with a closed loop the ladder also replays
-    /// the recorded command open loop. Off by default: on the edge set it names more
-    /// effects (10 of 15 right instead of 7), but it costs about twice the CPU
-    /// and takes a 20 s recording past the 10 s the README allows (see the README).
+    /// the recorded command open loop. On by default: on the edge set it names more
+    /// effects near the detection limit (see the README); off is the raw 0.25 s
+    /// shooting (`--raw-shooting`).
     pub refined_horizons: bool,
 }
 
@@ -75,7 +75,7 @@ impl Default for Options {
             points_per_signal: 1500,
             shooting_horizon_s: 0.25,
             significance: SIGNIFICANCE,
-            refined_horizons: false,
+            refined_horizons: true,
         }
     }
 }

@@ -137,6 +137,19 @@ pub fn predict(
     range: Range<usize>,
     o: Opts,
 ) -> Prediction {
+    predict_segments(data, model, method, range, o, &|_| true)
+}
+
+/// As [`predict`], with multiple shooting replaying only the segments (numbered
+/// from the recording's start) that `keep` accepts; the others' samples are NaN.
+pub fn predict_segments(
+    data: &Data,
+    model: &Model,
+    method: Method,
+    range: Range<usize>,
+    o: Opts,
+    keep: &dyn Fn(usize) -> bool,
+) -> Prediction {
     let range = range.start.min(data.len())..range.end.min(data.len());
     let mut out = Prediction {
         start: range.start,
@@ -153,7 +166,14 @@ pub fn predict(
             let mut s = (range.start / h) * h;
             while s < range.end {
                 let seg = range.start.max(s)..range.end.min(s + h);
-                run(data, model, s, seg, closed, o, &mut out);
+                if keep(s / h) {
+                    run(data, model, s, seg, closed, o, &mut out);
+                } else {
+                    // Not replayed: held as not-a-number, which no residual uses.
+                    for v in [&mut out.x, &mut out.theta, &mut out.u] {
+                        v.resize(v.len() + seg.len(), f64::NAN);
+                    }
+                }
                 s += h;
             }
         }

@@ -6,10 +6,10 @@
 
 use super::candidates::{apply, structural_look_alike, Candidate, Param};
 use super::data::{Data, Signal};
-use super::fit::{fit, Budget};
+use super::fit::{fit, Budget, EXTRA_STARTS};
 use super::horizons::Horizon;
 use super::noise::rms_error;
-use super::replay::{predict, Method, Model, Opts};
+use super::replay::{predict, predict_segments, Method, Model, Opts, Prediction};
 use rayon::prelude::*;
 use std::ops::Range;
 
@@ -97,6 +97,22 @@ impl Evaluated {
 }
 
 impl Problem<'_> {
+    /// The descent budget of a candidate's fit. The many valleys that
+    /// [`EXTRA_STARTS`] answers come from phase accumulated over a whole-run
+    /// replay of an oscillating rod; a refined horizon's segments restart from
+    /// fitted states every fraction of a second and accumulate none, so there the
+    /// scan's best valley is descended alone.
+    pub fn budget(&self) -> Budget {
+        Budget {
+            extra_starts: if self.horizons.is_empty() {
+                EXTRA_STARTS
+            } else {
+                0
+            },
+            ..Budget::default()
+        }
+    }
+
     /// The model with `terms` added.
     pub fn model(&self, cands: &[Candidate], terms: &[Term]) -> Model {
         let list: Vec<(&Candidate, &[f64])> = terms
@@ -109,11 +125,7 @@ impl Problem<'_> {
     /// Normalised residuals on the training part, every `stride` samples.
     pub fn residuals(&self, model: &Model) -> Vec<f64> {
         if !self.horizons.is_empty() {
-            return self
-                .horizons
-                .iter()
-                .flat_map(|h| self.horizon_residuals(h, model))
-                .collect();
+            return self.horizons_residuals(model);
         }
         let p = predict(self.data, model, self.method, self.train.clone(), self.opts);
         let mut r = Vec::with_capacity(2 * p.x.len() / self.stride + 2);
@@ -137,8 +149,70 @@ impl Problem<'_> {
 
     /// Normalised refined residuals of `model` on the training part of horizon `h`.
     pub fn horizon_residuals(&self, h: &Horizon, model: &Model) -> Vec<f64> {
-        let p = predict(self.data, model, h.method, self.train.clone(), self.opts);
-        h.residuals(self.data, &p, self.train.clone(), self.robust)
+        let idx = h.fit_segments(self.train.clone());
+        let keep = |i: usize| idx.binary_search(&i).is_ok();
+        let p = predict_segments(
+            self.data,
+            model,
+            h.method,
+            self.train.clone(),
+            self.opts,
+            &keep,
+        );
+        h.residuals_on(self.data, &p, &idx, self.robust)
+    }
+
+    /// The training residuals on every horizon of the problem, one after the other.
+    /// A segment of a shorter horizon that starts where a replayed segment of a
+    /// longer one with the same drive starts is that segment's beginning (the same
+    /// start state, model and input), so it is copied rather than replayed again.
+    fn horizons_residuals(&self, model: &Model) -> Vec<f64> {
+        let train = self.train.clone();
+        let mut order: Vec<usize> = (0..self.horizons.len()).collect();
+        order.sort_by_key(|&i| std::cmp::Reverse(self.horizons[i].samples));
+        let mut done: Vec<Option<(Vec<usize>, Prediction)>> = vec![None; self.horizons.len()];
+        for &i in &order {
+            let h = &self.horizons[i];
+            let idx = h.fit_segments(train.clone());
+            // The longer horizon (already replayed) whose segment starts this one's.
+            let donor = |seg: usize| -> Option<(usize, usize)> {
+                let start = seg * h.samples;
+                order.iter().find_map(|&j| {
+                    let (g, (gidx, _)) = (&self.horizons[j], done[j].as_ref()?);
+                    let fits = g.samples > h.samples
+                        && g.closed() == h.closed()
+                        && start.is_multiple_of(g.samples)
+                        && gidx.binary_search(&(start / g.samples)).is_ok();
+                    fits.then_some((j, start))
+                })
+            };
+            let keep = |seg: usize| idx.binary_search(&seg).is_ok() && donor(seg).is_none();
+            let mut p =
+                predict_segments(self.data, model, h.method, train.clone(), self.opts, &keep);
+            for &seg in &idx {
+                if let Some((j, start)) = donor(seg) {
+                    let Some((_, q)) = done[j].as_ref() else {
+                        continue;
+                    };
+                    let end = (start + h.samples).min(train.end);
+                    for (dst, src) in [(&mut p.x, &q.x), (&mut p.theta, &q.theta), (&mut p.u, &q.u)]
+                    {
+                        let (a, b) = (start - p.start, start - q.start);
+                        dst[a..a + (end - start)].copy_from_slice(&src[b..b + (end - start)]);
+                    }
+                    p.finite &= q.finite;
+                }
+            }
+            done[i] = Some((idx, p));
+        }
+        self.horizons
+            .iter()
+            .zip(done)
+            .flat_map(|(h, d)| match d {
+                Some((idx, p)) => h.residuals_on(self.data, &p, &idx, self.robust),
+                None => Vec::new(),
+            })
+            .collect()
     }
 
     /// Held-out RMS per signal on each horizon, the nuisance fitted on the training
@@ -289,6 +363,7 @@ impl Problem<'_> {
             Budget {
                 max_iterations: 6,
                 scan: false,
+                ..Budget::default()
             },
             &resid,
         );
@@ -359,7 +434,7 @@ pub fn search(
         let mut fits: Vec<Evaluated> = todo
             .par_iter()
             .map(|&i| {
-                let e = prob.fit_added(cands, &base, i, Budget::default());
+                let e = prob.fit_added(cands, &base, i, prob.budget());
                 let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                 progress(d, total);
                 e

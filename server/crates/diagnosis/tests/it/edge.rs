@@ -28,12 +28,13 @@ const CASES: [&str; 15] = [
     "gantry_cogging_e15",
 ];
 
-/// Cases right today. The goal is 13 (the edge README's rule); this guards what is reached so far
-/// against regressions and is raised as the diagnosis improves.
-const AT_LEAST: usize = 7;
+/// Cases right today (the fits on the refined horizons, the default). The goal is 13
+/// (the edge README's rule); this guards what is reached so far against
+/// regressions and is raised as the diagnosis improves.
+const AT_LEAST: usize = 10;
 
-/// Cases right with the fits on the refined horizons (`Options::refined_horizons`).
-const AT_LEAST_REFINED: usize = 10;
+/// Cases right with the fits on the raw 0.25 s shooting (`--raw-shooting`).
+const AT_LEAST_RAW: usize = 7;
 
 fn dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../tests/data/edge")
@@ -110,18 +111,18 @@ fn edge_set_is_diagnosed_by_the_readme_rule() {
     edge_set(&Options::default(), AT_LEAST);
 }
 
-/// The same with the fits and comparisons on the refined horizons: start states and
-/// declared parameters fitted as nuisance on the ladder's most telling horizons.
-/// About 4.5 minutes of CPU, twice the default's, so it is left out of the test
-/// command and run as the README's benchmark of the option.
+/// The same with the fits and comparisons on the raw 0.25 s shooting from the
+/// measured states (`Options::refined_horizons` off): faster, and blind to the
+/// effects that need a start state fitted. Left out of the test command as the
+/// README's benchmark of the option.
 #[test]
-#[ignore = "benchmark of --refined-horizons: cargo test --release -p diagnosis --test it edge_set_on_refined_horizons -- --ignored"]
-fn edge_set_on_refined_horizons() {
+#[ignore = "benchmark of --raw-shooting: cargo test --release -p diagnosis --test it edge_set_on_raw_shooting -- --ignored"]
+fn edge_set_on_raw_shooting() {
     let opts = Options {
-        refined_horizons: true,
+        refined_horizons: false,
         ..Options::default()
     };
-    edge_set(&opts, AT_LEAST_REFINED);
+    edge_set(&opts, AT_LEAST_RAW);
 }
 
 fn edge_set(opts: &Options, at_least: usize) {
