@@ -16,24 +16,30 @@ use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::Response;
-use axum::routing::{delete, get};
-use axum::{Extension, Json, Router};
+use axum::{Extension, Json};
 use futures_util::{SinkExt, StreamExt};
 use serde::Deserialize;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 /// How long an agent has to say hello once the socket is open.
 const HELLO_TIMEOUT: Duration = Duration::from_secs(10);
 /// Bad messages in a row after which the server closes the link.
 const MAX_BAD_IN_A_ROW: u32 = 20;
 
-pub fn routes() -> Router<AppState> {
-    Router::new()
-        .route(proto::PATH, get(connect))
-        .route("/api/rig-tokens", get(list_tokens).post(create_token))
-        .route("/api/rig-tokens/{id}", delete(revoke_token))
+/// The agent's endpoint and the rig-token routes, merged into the server's router
+/// and its document by `http::api`.
+pub fn routes() -> OpenApiRouter<AppState> {
+    crate::http::openapi::module(
+        module_path!(),
+        OpenApiRouter::new()
+            .routes(routes!(connect))
+            .routes(routes!(list_tokens, create_token))
+            .routes(routes!(revoke_token)),
+    )
 }
 
 /// `GET /api/agent`: a rig agent's link. 401 for an unknown or revoked token, 400

@@ -10,17 +10,21 @@ use crate::lab::jobs::{access, store};
 use ::diagnosis::{diagnose, Options, Traces};
 use axum::body::Bytes;
 use axum::extract::{Path, State};
-use axum::routing::post;
-use axum::{Json, Router};
+use axum::Json;
 use serde::Deserialize;
 use serde_json::{json, Value};
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 /// Points per signal in the answer's plot data.
 const PLOT_POINTS: usize = 2000;
 
 /// The routes of the diagnosis.
-pub fn routes() -> Router<AppState> {
-    Router::new().route("/api/jobs/{id}/diagnose", post(diagnose_job))
+pub fn routes() -> OpenApiRouter<AppState> {
+    crate::http::openapi::module(
+        module_path!(),
+        OpenApiRouter::new().routes(routes!(diagnose_job)),
+    )
 }
 
 /// Optional request body.

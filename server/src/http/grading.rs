@@ -19,32 +19,31 @@ use axum::extract::{Path, Query, State};
 use axum::http::header::CONTENT_TYPE;
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
-use axum::routing::{get, post};
-use axum::{Json, Router};
+use axum::Json;
 use serde::Deserialize;
 use serde_json::{json, Value};
 use std::time::Duration;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 /// Longest a grader waits for its attempt's job (a rig queue can be long).
 const GRADER_WAIT: Duration = Duration::from_secs(24 * 3600);
 
-/// The grading routes, merged into the server's router by `http::extra_routes`.
-pub fn routes() -> Router<AppState> {
-    Router::new()
-        .route("/api/courses/{id}/assignments", post(create).get(list))
-        .route(
-            "/api/assignments/{id}",
-            get(get_one).put(update).patch(set_policy),
-        )
-        .route("/api/assignments/{id}/regrade", post(regrade))
-        .route(
-            "/api/assignments/{id}/attempts",
-            post(submit).get(list_attempts),
-        )
-        .route("/api/assignments/{id}/gradebook", get(gradebook_json))
-        .route("/api/assignments/{id}/gradebook.csv", get(gradebook_csv))
-        .route("/api/students/{name}/grades", get(student_grades))
-        .route("/api/students/{name}/grades.csv", get(student_grades_csv))
+/// The grading routes, merged into the server's router and its document by
+/// `http::api`.
+pub fn routes() -> OpenApiRouter<AppState> {
+    crate::http::openapi::module(
+        module_path!(),
+        OpenApiRouter::new()
+            .routes(routes!(create, list))
+            .routes(routes!(get_one, update, set_policy))
+            .routes(routes!(regrade))
+            .routes(routes!(submit, list_attempts))
+            .routes(routes!(gradebook_json))
+            .routes(routes!(gradebook_csv))
+            .routes(routes!(student_grades))
+            .routes(routes!(student_grades_csv)),
+    )
 }
 
 /// 404 unless the caller may see the course (member, instructor, admin).

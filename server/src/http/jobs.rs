@@ -14,6 +14,22 @@ use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::Deserialize;
 use submission::Target;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+/// The routes of jobs and their recordings, merged into the server's router and its document by
+/// `http::api`.
+pub fn routes() -> OpenApiRouter<AppState> {
+    crate::http::openapi::module(
+        module_path!(),
+        OpenApiRouter::new()
+            .routes(routes!(submit, list))
+            .routes(routes!(get))
+            .routes(routes!(cancel))
+            .routes(routes!(recording_csv))
+            .routes(routes!(recording_json)),
+    )
+}
 
 /// Longest accepted `Idempotency-Key`.
 const MAX_KEY_LEN: usize = 128;

@@ -20,32 +20,30 @@ use axum::extract::{Path, RawQuery, State};
 use axum::http::header::{CACHE_CONTROL, CONTENT_TYPE, HOST, LOCATION, REFERRER_POLICY};
 use axum::http::{HeaderMap, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
-use axum::routing::{get, post};
-use axum::{Json, Router};
+use axum::Json;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
-/// The endpoints an LMS sends the browser to, merged by `http::router` outside
-/// the cross-site check and the JSON error rewrite: the LMS's site posts forms
-/// to them by design (OIDC `form_post`), they read no cookie, and each acts
-/// only on what its form carries (an id_token signed by the platform and bound
-/// to a single-use state; a single-use deep-linking ticket). Their refusals are
-/// HTML pages for the user inside the LMS.
-pub fn lms_routes() -> Router<AppState> {
-    Router::new()
-        .route("/lti/login", get(login_get).post(login_post))
-        .route("/lti/launch", post(launch_post))
-        .route("/lti/jwks", get(jwks))
-        .route("/lti/config", get(config_page))
-        .route("/lti/deep-link", post(deep_link_pick))
-}
+// The endpoints an LMS sends the browser to (`login_get`, `login_post`,
+// `launch_post`, `jwks`, `config_page`, `deep_link_pick`) are routed by
+// `http::router` (its `undocumented::lms`) outside the OpenAPI document, the
+// cross-site check and the JSON error rewrite: the LMS's site posts forms to them
+// by design (OIDC `form_post`), they read no cookie, and each acts only on what
+// its form carries (an id_token signed by the platform and bound to a single-use
+// state; a single-use deep-linking ticket). Their refusals are HTML pages for the
+// user inside the LMS.
 
-/// The LTI API, merged into the server's router by `http::extra_routes`.
-pub fn routes() -> Router<AppState> {
-    Router::new()
-        .route("/api/lti/session", post(session))
-        .route("/api/lti/platforms", post(add_platform).get(list_platforms))
-        .route("/api/lti/courses/{id}/roster-sync", post(roster_sync))
+/// The LTI API, merged into the server's router and its document by `http::api`.
+pub fn routes() -> OpenApiRouter<AppState> {
+    crate::http::openapi::module(
+        module_path!(),
+        OpenApiRouter::new()
+            .routes(routes!(session))
+            .routes(routes!(add_platform, list_platforms))
+            .routes(routes!(roster_sync)),
+    )
 }
 
 fn form(bytes: &[u8]) -> HashMap<String, String> {
@@ -112,7 +110,7 @@ async fn login(st: &AppState, headers: &HeaderMap, p: HashMap<String, String>) -
 }
 
 /// `GET /lti/login`: the LMS's third-party login initiation.
-async fn login_get(
+pub(super) async fn login_get(
     State(st): State<AppState>,
     headers: HeaderMap,
     RawQuery(q): RawQuery,
@@ -121,7 +119,7 @@ async fn login_get(
 }
 
 /// `POST /lti/login`: the same, as a form.
-async fn login_post(
+pub(super) async fn login_post(
     State(st): State<AppState>,
     headers: HeaderMap,
     body: axum::body::Bytes,
@@ -131,7 +129,7 @@ async fn login_post(
 
 /// `POST /lti/launch`: the id_token, verified; the student or instructor signed in
 /// on their page, or the deep-linking picker.
-async fn launch_post(
+pub(super) async fn launch_post(
     State(st): State<AppState>,
     headers: HeaderMap,
     body: axum::body::Bytes,
@@ -169,7 +167,10 @@ async fn launch_inner(
 }
 
 /// `POST /lti/deep-link`: the instructor's pick, answered to the LMS.
-async fn deep_link_pick(State(st): State<AppState>, body: axum::body::Bytes) -> Response {
+pub(super) async fn deep_link_pick(
+    State(st): State<AppState>,
+    body: axum::body::Bytes,
+) -> Response {
     let p = form(&body);
     let r = async {
         let ticket = launch::param(&p, "ticket", 200)?
@@ -186,7 +187,7 @@ async fn deep_link_pick(State(st): State<AppState>, body: axum::body::Bytes) -> 
 }
 
 /// `GET /lti/jwks`: the tool's public keys.
-async fn jwks(State(st): State<AppState>) -> ApiResult<Response> {
+pub(super) async fn jwks(State(st): State<AppState>) -> ApiResult<Response> {
     let set = keys::jwks(&st.db).await?;
     let mut r = Json(set).into_response();
     r.headers_mut().insert(
@@ -197,7 +198,7 @@ async fn jwks(State(st): State<AppState>) -> ApiResult<Response> {
 }
 
 /// `GET /lti/config`: what an LMS administrator enters, with this lab's URLs.
-async fn config_page(State(st): State<AppState>, headers: HeaderMap) -> Response {
+pub(super) async fn config_page(State(st): State<AppState>, headers: HeaderMap) -> Response {
     let base = lab_origin(&st, None, &headers);
     let row = |k: &str, v: &str, id: &str| {
         format!(

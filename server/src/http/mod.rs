@@ -25,12 +25,13 @@ pub mod ws_limits;
 
 use axum::http::StatusCode;
 use axum::response::{Html, IntoResponse};
-use axum::routing::{any, delete, get, post};
+use axum::routing::{any, get};
 use axum::Router;
 use state::AppState;
 use std::path::Path;
 use tower_http::compression::CompressionLayer;
 use tower_http::services::{ServeDir, ServeFile};
+use utoipa_axum::router::OpenApiRouter;
 
 /// The whole application. Around the routes, innermost first: the cross-site
 /// check (before any handler runs), the rewrite of the framework's plain-text
@@ -41,16 +42,15 @@ pub fn router(state: AppState) -> Router {
     let origins = csrf::OriginPolicy {
         public_origin: state.config.public_origin.clone(),
     };
-    api_routes()
-        .merge(extra_routes())
-        .route("/api/openapi.json", get(openapi::document))
-        .route("/api/{*rest}", any(api_not_found))
+    let (documented, api) = api().split_for_parts();
+    documented
+        .merge(undocumented::api(openapi::document(api)))
         .fallback_service(web(&web_dir))
         .layer(axum::middleware::from_fn_with_state(origins, csrf::check))
         .layer(axum::middleware::from_fn(json_errors::rewrite))
         // What an LMS posts from its own site (LTI's login and launch): outside
         // the cross-site check, each authenticated by what it carries (lti.rs).
-        .merge(lti::lms_routes())
+        .merge(undocumented::lms())
         .layer(compression())
         .with_state(state)
 }
@@ -62,56 +62,60 @@ fn compression() -> CompressionLayer {
     CompressionLayer::new().zstd(true).gzip(true)
 }
 
-/// The routes of this module's API (docs/api.md).
-fn api_routes() -> Router<AppState> {
-    Router::new()
-        .route("/api/login", post(auth::login))
-        .route("/api/logout", post(auth::logout))
-        .route("/api/tokens", post(tokens::create).get(tokens::list))
-        .route("/api/tokens/{id}", delete(tokens::revoke))
-        .route(
-            "/api/users/{id}/login-pause",
-            delete(auth::lift_login_pause),
-        )
-        .route("/api/me", get(users::me))
-        .route("/api/users", post(users::create).get(users::list))
-        .route("/api/courses", post(courses::create).get(courses::list))
-        .route("/api/courses/{id}", get(courses::get))
-        .route(
-            "/api/courses/{id}/members",
-            post(courses::add_member).get(courses::members),
-        )
-        .route("/api/courses/{id}/roster", post(courses::import_roster))
-        .route("/api/rigs", get(rigs::list))
-        .route("/api/rigs/{name}", axum::routing::patch(rigs::patch))
-        .route(
-            "/api/rigs/{name}/slots",
-            post(slots::create).get(slots::list),
-        )
-        .route("/api/rigs/{name}/live", get(live::rig_live))
-        .route(
-            "/api/slots/{id}",
-            delete(slots::delete).patch(slots::move_slot),
-        )
-        .route(
-            "/api/slots/{id}/book",
-            post(slots::book).delete(slots::unbook),
-        )
-        .route("/api/jobs", post(jobs::submit).get(jobs::list))
-        .route("/api/jobs/{id}", get(jobs::get))
-        .route("/api/jobs/{id}/cancel", post(jobs::cancel))
-        .route("/api/jobs/{id}/recording.csv", get(jobs::recording_csv))
-        .route("/api/jobs/{id}/recording.json", get(jobs::recording_json))
-        .route("/api/jobs/{id}/live", get(live::job_live))
-}
-
-/// Routes other modules add (grading, diagnosis): one `.merge(...)` line each.
-pub fn extra_routes() -> Router<AppState> {
-    Router::new()
+/// The API (docs/api.md): every route here is in the OpenAPI document, from the
+/// same list. Each module lists its routes with `routes!(...)` (one call per path,
+/// the handlers' `#[utoipa::path]` naming path and method).
+fn api() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .merge(auth::routes())
+        .merge(tokens::routes())
+        .merge(users::routes())
+        .merge(courses::routes())
+        .merge(rigs::routes())
+        .merge(slots::routes())
+        .merge(jobs::routes())
         .merge(grading::routes())
         .merge(diagnosis::routes())
         .merge(agent::routes())
         .merge(lti::routes())
+}
+
+/// The routes deliberately outside the OpenAPI document, all of them here (a test,
+/// `tests/it/router.rs`, holds the list): no JSON API to describe.
+mod undocumented {
+    use super::*;
+
+    /// Under `/api`, inside the cross-site check and the JSON errors:
+    /// - the live views' WebSocket upgrades (docs/api.md "Live"): a stream of
+    ///   frames, not a request and an answer;
+    /// - the document itself;
+    /// - any other `/api` path: the JSON 404 (not the web UI's page).
+    pub(super) fn api(doc: utoipa::openapi::OpenApi) -> Router<AppState> {
+        let doc = std::sync::Arc::new(doc);
+        Router::new()
+            .route("/api/rigs/{name}/live", get(live::rig_live))
+            .route("/api/jobs/{id}/live", get(live::job_live))
+            .route("/api/openapi.json", get(move || openapi_json(doc.clone())))
+            .route("/api/{*rest}", any(api_not_found))
+    }
+
+    /// The endpoints an LMS sends the browser to (docs/lti.md): HTML pages and
+    /// form posts from the LMS's site, merged by `router` outside the cross-site
+    /// check and the JSON error rewrite (lti.rs says why).
+    pub(super) fn lms() -> Router<AppState> {
+        Router::new()
+            .route("/lti/login", get(lti::login_get).post(lti::login_post))
+            .route("/lti/launch", axum::routing::post(lti::launch_post))
+            .route("/lti/jwks", get(lti::jwks))
+            .route("/lti/config", get(lti::config_page))
+            .route("/lti/deep-link", axum::routing::post(lti::deep_link_pick))
+    }
+
+    async fn openapi_json(
+        doc: std::sync::Arc<utoipa::openapi::OpenApi>,
+    ) -> axum::Json<utoipa::openapi::OpenApi> {
+        axum::Json(utoipa::openapi::OpenApi::clone(&doc))
+    }
 }
 
 async fn api_not_found() -> crate::lab::error::ApiError {

@@ -1,69 +1,19 @@
-//! The OpenAPI document, generated from the handlers' annotations (utoipa).
+//! The OpenAPI document, generated from the handlers' annotations (utoipa): each
+//! module's routes are an `OpenApiRouter` of `routes!(...)`, so the router and the
+//! document are built from one list (`http::router` splits the two).
 
-use axum::Json;
+use crate::http::state::AppState;
 use utoipa::openapi::path::Operation;
 use utoipa::{Modify, OpenApi};
+use utoipa_axum::router::OpenApiRouter;
 
+/// The document's head; its paths and schemas are the routes' own, collected by
+/// `http::router` from each module's `routes()` (utoipa-axum's `routes!`).
 #[derive(OpenApi)]
-#[openapi(
-    info(
-        title = "cart-pendulum remote lab",
-        description = "Accounts, courses, rigs, rig time, jobs, recordings and live streams, assignments and grades, the mismatch diagnosis. Prose: docs/api.md, docs/grading.md."
-    ),
-    modifiers(&UniqueOperationIds),
-    paths(
-        crate::http::auth::login,
-        crate::http::auth::logout,
-        crate::http::auth::lift_login_pause,
-        crate::http::tokens::create,
-        crate::http::tokens::list,
-        crate::http::tokens::revoke,
-        crate::http::users::me,
-        crate::http::users::create,
-        crate::http::users::list,
-        crate::http::courses::create,
-        crate::http::courses::list,
-        crate::http::courses::get,
-        crate::http::courses::add_member,
-        crate::http::courses::members,
-        crate::http::courses::import_roster,
-        crate::http::rigs::list,
-        crate::http::rigs::patch,
-        crate::http::agent::connect,
-        crate::http::agent::list_tokens,
-        crate::http::agent::create_token,
-        crate::http::agent::revoke_token,
-        crate::http::slots::create,
-        crate::http::slots::list,
-        crate::http::slots::book,
-        crate::http::slots::unbook,
-        crate::http::slots::delete,
-        crate::http::slots::move_slot,
-        crate::http::jobs::submit,
-        crate::http::jobs::list,
-        crate::http::jobs::get,
-        crate::http::jobs::cancel,
-        crate::http::jobs::recording_csv,
-        crate::http::jobs::recording_json,
-        crate::http::diagnosis::diagnose_job,
-        crate::http::grading::create,
-        crate::http::grading::list,
-        crate::http::grading::get_one,
-        crate::http::grading::update,
-        crate::http::grading::set_policy,
-        crate::http::grading::regrade,
-        crate::http::grading::submit,
-        crate::http::grading::list_attempts,
-        crate::http::grading::gradebook_json,
-        crate::http::grading::gradebook_csv,
-        crate::http::grading::student_grades,
-        crate::http::grading::student_grades_csv,
-        crate::http::lti::session,
-        crate::http::lti::add_platform,
-        crate::http::lti::list_platforms,
-        crate::http::lti::roster_sync,
-    )
-)]
+#[openapi(info(
+    title = "cart-pendulum remote lab",
+    description = "Accounts, courses, rigs, rig time, jobs, recordings and live streams, assignments and grades, the mismatch diagnosis. Prose: docs/api.md, docs/grading.md."
+))]
 pub struct ApiDoc;
 
 /// Handlers in different modules share names (`list`, `create`, `submit`, `get`), and
@@ -76,24 +26,8 @@ struct UniqueOperationIds;
 
 impl Modify for UniqueOperationIds {
     fn modify(&self, doc: &mut utoipa::openapi::OpenApi) {
-        let mut ops: Vec<&mut Operation> = doc
-            .paths
-            .paths
-            .values_mut()
-            .flat_map(|p| {
-                [
-                    &mut p.get,
-                    &mut p.put,
-                    &mut p.post,
-                    &mut p.delete,
-                    &mut p.options,
-                    &mut p.head,
-                    &mut p.patch,
-                    &mut p.trace,
-                ]
-            })
-            .filter_map(Option::as_mut)
-            .collect();
+        let mut ops: Vec<&mut Operation> =
+            doc.paths.paths.values_mut().flat_map(operations).collect();
         let mut seen = std::collections::BTreeMap::<String, usize>::new();
         for op in ops.iter() {
             if let Some(id) = &op.operation_id {
@@ -118,7 +52,42 @@ impl Modify for UniqueOperationIds {
     }
 }
 
-/// `GET /api/openapi.json`
-pub async fn document() -> Json<utoipa::openapi::OpenApi> {
-    Json(ApiDoc::openapi())
+/// The whole document: the head, every module's operations (`api`), the repeated
+/// operationIds made unique.
+pub fn document(api: utoipa::openapi::OpenApi) -> utoipa::openapi::OpenApi {
+    let mut doc = ApiDoc::openapi();
+    doc.merge(api);
+    UniqueOperationIds.modify(&mut doc);
+    doc
+}
+
+/// A module's routes, each operation tagged with the module's path as the handlers
+/// were named when the document listed them by hand (`crate::http::jobs`): the tag
+/// groups the operations and makes a repeated operationId unique (above).
+pub fn module(module_path: &str, mut routes: OpenApiRouter<AppState>) -> OpenApiRouter<AppState> {
+    let tag = match module_path.split_once("::") {
+        Some((_, rest)) => format!("crate::{rest}"),
+        None => module_path.to_string(),
+    };
+    for item in routes.get_openapi_mut().paths.paths.values_mut() {
+        for op in operations(item) {
+            op.tags.get_or_insert_with(Vec::new).push(tag.clone());
+        }
+    }
+    routes
+}
+
+fn operations(p: &mut utoipa::openapi::PathItem) -> impl Iterator<Item = &mut Operation> {
+    [
+        &mut p.get,
+        &mut p.put,
+        &mut p.post,
+        &mut p.delete,
+        &mut p.options,
+        &mut p.head,
+        &mut p.patch,
+        &mut p.trace,
+    ]
+    .into_iter()
+    .filter_map(Option::as_mut)
 }

@@ -9,6 +9,19 @@ use crate::lab::rigs::{self, RigView};
 use axum::extract::{Path, State};
 use axum::Json;
 use serde::Deserialize;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+/// The routes of rigs, merged into the server's router and its document by
+/// `http::api`.
+pub fn routes() -> OpenApiRouter<AppState> {
+    crate::http::openapi::module(
+        module_path!(),
+        OpenApiRouter::new()
+            .routes(routes!(list))
+            .routes(routes!(patch)),
+    )
+}
 
 /// `GET /api/rigs`
 #[utoipa::path(get, path = "/api/rigs", responses((status = 200, body = [RigView])))]

@@ -11,6 +11,20 @@ use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use axum::Json;
 use serde::Deserialize;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+/// The routes of rig time, merged into the server's router and its document by
+/// `http::api`.
+pub fn routes() -> OpenApiRouter<AppState> {
+    crate::http::openapi::module(
+        module_path!(),
+        OpenApiRouter::new()
+            .routes(routes!(create, list))
+            .routes(routes!(delete, move_slot))
+            .routes(routes!(book, unbook)),
+    )
+}
 
 #[derive(Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]

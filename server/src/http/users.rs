@@ -10,6 +10,19 @@ use axum::extract::{Query, State};
 use axum::http::StatusCode;
 use axum::Json;
 use serde::Deserialize;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+/// The routes of users, merged into the server's router and its document by
+/// `http::api`.
+pub fn routes() -> OpenApiRouter<AppState> {
+    crate::http::openapi::module(
+        module_path!(),
+        OpenApiRouter::new()
+            .routes(routes!(me))
+            .routes(routes!(create, list)),
+    )
+}
 
 /// `GET /api/me`
 #[utoipa::path(get, path = "/api/me", responses((status = 200, body = User)))]
