@@ -1,6 +1,7 @@
 //! The server's integration tests, in one binary (one link instead of one per file;
 //! the tests of every module run in one process and share the harness in `common`).
-//! Each test starts the real `cartpole-lab` binary on its own database and port.
+//! Each test starts the real `cartpole-lab` binary on its own database and port, but
+//! those of `router`, which send requests to the router in process.
 
 mod agent_support;
 mod common;
@@ -28,6 +29,7 @@ mod login_memory;
 mod lti;
 mod openapi_document;
 mod query_plans;
+mod router;
 mod scale_api;
 mod security_bounds;
 mod security_csrf;
