@@ -31,6 +31,12 @@ pub async fn open(path: &Path) -> anyhow::Result<SqlitePool> {
     Ok(pool)
 }
 
+/// Refresh the query planner's statistics (after a bulk load).
+pub async fn analyze(pool: &SqlitePool) -> Result<(), sqlx::Error> {
+    sqlx::query!("ANALYZE").execute(pool).await?;
+    Ok(())
+}
+
 /// Time as stored: RFC 3339 UTC with milliseconds, fixed width, so text order is
 /// time order (`2026-12-12T09:30:00.000Z`).
 pub fn fmt_time(t: OffsetDateTime) -> String {

@@ -20,6 +20,10 @@
 //! 6. Storage: bytes per second of run of the stored recording (the column
 //!    codec) against the CSV deflated (the former storage).
 
+use crate::lab::accounts::store::insert_user;
+use crate::lab::accounts::Role;
+use crate::lab::grading::store as grading;
+use crate::lab::jobs::store as jobs;
 use anyhow::{bail, ensure, Context};
 use serde_json::{json, Value};
 use sqlx::SqlitePool;
@@ -233,58 +237,29 @@ struct Ids {
     queue_token: String,
 }
 
-async fn add_user(
-    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
-    name: &str,
-    role: &str,
-    hash: &str,
-    now: &str,
-) -> anyhow::Result<i64> {
-    Ok(
-        sqlx::query(
-            "INSERT INTO users (name, role, password_hash, created_at) VALUES (?, ?, ?, ?)",
-        )
-        .bind(name)
-        .bind(role)
-        .bind(hash)
-        .bind(now)
-        .execute(&mut **tx)
-        .await?
-        .last_insert_rowid(),
-    )
-}
-
 /// Accounts, a course, tokens: straight into the database.
 async fn seed_accounts(pool: &SqlitePool, n: usize) -> anyhow::Result<Ids> {
     let hash = crate::lab::accounts::credentials::hash_password(PASSWORD)
         .map_err(|e| anyhow::anyhow!(e.reason))?;
-    let now = crate::db::now();
     let mut tx = pool.begin().await?;
-    let admin = add_user(&mut tx, "root", "admin", &hash, &now).await?;
-    let instructor = add_user(&mut tx, "carol", "instructor", &hash, &now).await?;
+    let admin = insert_user(&mut *tx, "root", &hash, Role::Admin).await?;
+    let instructor = insert_user(&mut *tx, "carol", &hash, Role::Instructor).await?;
     let mut students = Vec::with_capacity(n);
     for i in 0..n {
         let name = format!("s{:05}", i + 1);
         students.push((
-            add_user(&mut tx, &name, "student", &hash, &now).await?,
+            insert_user(&mut *tx, &name, &hash, Role::Student).await?,
             name,
         ));
     }
-    let queue_student = add_user(&mut tx, "queue-student", "student", &hash, &now).await?;
+    let queue_student = insert_user(&mut *tx, "queue-student", &hash, Role::Student).await?;
+    tx.commit().await?;
     let course =
-        sqlx::query("INSERT INTO courses (name, instructor_id, created_at) VALUES (?, ?, ?)")
-            .bind("Control engineering, bench semester")
-            .bind(instructor)
-            .bind(&now)
-            .execute(&mut *tx)
-            .await?
-            .last_insert_rowid();
-    for (id, _) in &students {
-        sqlx::query("INSERT INTO course_members (course_id, user_id) VALUES (?, ?)")
-            .bind(course)
-            .bind(id)
-            .execute(&mut *tx)
+        crate::lab::courses::create(pool, instructor, "Control engineering, bench semester")
             .await?;
+    let mut tx = pool.begin().await?;
+    for (id, _) in &students {
+        crate::lab::courses::enrol(&mut *tx, course, *id).await?;
     }
     let mut tokens = Vec::new();
     for (who, uid) in [
@@ -294,13 +269,15 @@ async fn seed_accounts(pool: &SqlitePool, n: usize) -> anyhow::Result<Ids> {
         ("queue", queue_student),
     ] {
         let secret = format!("bench-{who}-token-{}", std::process::id());
-        sqlx::query(
-            "INSERT INTO credentials (user_id, kind, secret_sha256, label, created_at) VALUES (?, 'token', ?, 'bench', ?)",
+        // A token that never expires.
+        crate::lab::accounts::store::insert_credential(
+            &mut *tx,
+            uid,
+            "token",
+            &crate::lab::accounts::credentials::sha256_hex(&secret),
+            Some("bench"),
+            None,
         )
-        .bind(uid)
-        .bind(crate::lab::accounts::credentials::sha256_hex(&secret))
-        .bind(&now)
-        .execute(&mut *tx)
         .await?;
         tokens.push(secret);
     }
@@ -433,82 +410,21 @@ async fn clone_rows(
 ) -> anyhow::Result<()> {
     let n = ids.students.len() as i64;
     let first = ids.students[0].0;
-    let max = |t: &'static str| async move {
-        sqlx::query_scalar::<_, i64>(&format!("SELECT COALESCE(MAX(id), 0) FROM {t}"))
-            .fetch_one(pool)
-            .await
-    };
-    let (jb, ab, gb) = (
-        max("jobs").await?,
-        max("attempts").await?,
-        max("grades").await?,
-    );
+    let jb = jobs::max_id(pool).await?;
+    let (ab, gb) = grading::max_ids(pool).await?;
     let mut tx = pool.begin().await?;
     // Rows i = 1..m: student first + (i-1) % n, attempt number (i-1) / n + 2 (the
     // template is the first student's attempt 1).
-    let seq = "WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n WHERE i < ?1)";
-    sqlx::query(&format!(
-        "{seq} INSERT INTO jobs (id, owner_id, target, configuration, request_json, gains_json, poles_json,
-            duration_s, status, idempotency_key, request_sha256, created_at, started_at, finished_at,
-            stopped_json, metrics_json, telemetry_json, error)
-         SELECT ?2 + i, ?3 + (i - 1) % ?4, t.target, t.configuration, t.request_json, t.gains_json,
-            t.poles_json, t.duration_s, t.status, NULL, t.request_sha256, t.created_at, t.started_at,
-            t.finished_at, t.stopped_json, t.metrics_json, t.telemetry_json, t.error
-         FROM n, jobs t WHERE t.id = ?5 ORDER BY i"
-    ))
-    .bind(m as i64)
-    .bind(jb)
-    .bind(first)
-    .bind(n)
-    .bind(job)
-    .execute(&mut *tx)
-    .await?;
-    sqlx::query(&format!(
-        "{seq} INSERT INTO attempts (id, assignment_id, student_id, number, job_id, submitted_at, grade_id)
-         SELECT ?2 + i, ?3, ?4 + (i - 1) % ?5, (i - 1) / ?5 + 2, ?6 + i, t.submitted_at, ?7 + i
-         FROM n, attempts t WHERE t.job_id = ?8 ORDER BY i"
-    ))
-    .bind(m as i64)
-    .bind(ab)
-    .bind(aid)
-    .bind(first)
-    .bind(n)
-    .bind(jb)
-    .bind(gb)
-    .bind(job)
-    .execute(&mut *tx)
-    .await?;
-    sqlx::query(&format!(
-        "{seq} INSERT INTO grades (id, attempt_id, version, total, metrics_json, score_json, error, note, graded_at)
-         SELECT ?2 + i, ?3 + i, g.version, g.total - (i % 17), g.metrics_json, g.score_json, g.error, g.note, g.graded_at
-         FROM n, attempts t JOIN grades g ON g.id = t.grade_id WHERE t.job_id = ?4 ORDER BY i"
-    ))
-    .bind(m as i64)
-    .bind(gb)
-    .bind(ab)
-    .bind(job)
-    .execute(&mut *tx)
-    .await?;
-    // What the grading writes beside the grade (the gradebook reads the attempt).
-    sqlx::query(
-        "UPDATE attempts SET total = g.total, grade_version = g.version, graded_at = g.graded_at
-         FROM grades g WHERE g.id = attempts.grade_id AND attempts.id > ?1",
-    )
-    .bind(ab)
-    .execute(&mut *tx)
-    .await?;
-    sqlx::query(&format!(
-        "{seq} INSERT INTO recordings (job_id, sidecar_json, blob, samples, raw_bytes, codec)
-         SELECT ?2 + i, r.sidecar_json, r.blob, r.samples, r.raw_bytes, r.codec
-         FROM n, recordings r WHERE r.job_id = ?3 ORDER BY i"
-    ))
-    .bind(recordings.min(m) as i64)
-    .bind(jb)
-    .bind(job)
-    .execute(&mut *tx)
-    .await?;
+    jobs::copy_jobs(&mut tx, job, m as i64, jb, (first, n)).await?;
+    let bases = grading::CopyBases {
+        attempt: ab,
+        job: jb,
+        grade: gb,
+    };
+    grading::copy_attempts(&mut tx, job, m as i64, &bases, aid, (first, n)).await?;
+    jobs::copy_recordings(&mut tx, job, recordings.min(m) as i64, jb).await?;
     tx.commit().await?;
-    sqlx::query("ANALYZE").execute(pool).await?;
+    crate::db::analyze(pool).await?;
     Ok(())
 }
 
@@ -736,10 +652,7 @@ async fn storage(pool: &SqlitePool, job: i64) -> anyhow::Result<Value> {
         e.write_all(csv.as_bytes())?;
         e.finish()?
     };
-    let stored: i64 = sqlx::query_scalar("SELECT LENGTH(blob) FROM recordings WHERE job_id = ?")
-        .bind(job)
-        .fetch_one(pool)
-        .await?;
+    let stored = jobs::recording_stored_bytes(pool, job).await?;
     Ok(json!({
         "run_s": duration, "sample_rate_hz": rate, "csv_bytes": csv.len(),
         "stored_bytes": stored,

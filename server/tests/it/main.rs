@@ -37,3 +37,4 @@ mod security_reach;
 mod security_roster;
 mod security_tokens;
 mod security_transport;
+mod sqlx_offline;

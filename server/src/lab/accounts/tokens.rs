@@ -3,6 +3,7 @@
 //! expire; a token's owner (or an admin) may revoke it, and its last use is kept to
 //! the minute (a write per request would serialise every request on SQLite).
 
+use super::store;
 use crate::db;
 use base64::Engine;
 use rand::RngCore;
@@ -62,7 +63,7 @@ pub struct Found {
 }
 
 /// A token as its owner sees it (never its secret).
-#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct TokenInfo {
     pub id: i64,
     pub label: Option<String>,
@@ -95,115 +96,66 @@ pub async fn issue(
 ) -> Result<(i64, String), sqlx::Error> {
     let secret = new_secret(if kind == Kind::Token { "cpl_" } else { "" });
     let expires = db::fmt_time(OffsetDateTime::now_utc() + lifetime);
-    let id = sqlx::query(
-        "INSERT INTO credentials (user_id, kind, secret_sha256, label, created_at, expires_at)
-         VALUES (?, ?, ?, ?, ?, ?)",
+    let id = store::insert_credential(
+        db,
+        user_id,
+        kind.as_str(),
+        &sha256_hex(&secret),
+        label,
+        Some(&expires),
     )
-    .bind(user_id)
-    .bind(kind.as_str())
-    .bind(sha256_hex(&secret))
-    .bind(label)
-    .bind(db::now())
-    .bind(expires)
-    .execute(db)
-    .await?
-    .last_insert_rowid();
+    .await?;
     Ok((id, secret))
 }
 
 /// The live (unexpired) credential holding `secret`; records its use.
 pub async fn lookup(db: &SqlitePool, secret: &str) -> Result<Option<Found>, sqlx::Error> {
     let now = OffsetDateTime::now_utc();
-    let row: Option<(i64, String, Option<String>, i64, String, String)> = sqlx::query_as(
-        "SELECT c.id, c.kind, c.last_used_at, u.id, u.name, u.role
-         FROM credentials c JOIN users u ON u.id = c.user_id
-         WHERE c.secret_sha256 = ? AND (c.expires_at IS NULL OR c.expires_at > ?)",
-    )
-    .bind(sha256_hex(secret))
-    .bind(db::fmt_time(now))
-    .fetch_optional(db)
-    .await?;
-    let Some((cid, kind, last_used, user_id, name, role)) = row else {
+    let Some(row) = store::live_credential(db, &sha256_hex(secret), &db::fmt_time(now)).await?
+    else {
         return Ok(None);
     };
     let stale = db::fmt_time(now - LAST_USED_RESOLUTION);
-    if last_used.is_none_or(|t| t < stale) {
-        sqlx::query("UPDATE credentials SET last_used_at = ? WHERE id = ?")
-            .bind(db::fmt_time(now))
-            .bind(cid)
-            .execute(db)
-            .await?;
+    if row.last_used_at.is_none_or(|t| t < stale) {
+        store::set_credential_used(db, row.id, &db::fmt_time(now)).await?;
     }
-    let kind = if kind == "token" {
+    let kind = if row.kind == "token" {
         Kind::Token
     } else {
         Kind::Session
     };
     Ok(Some(Found {
-        credential_id: cid,
+        credential_id: row.id,
         kind,
-        user_id,
-        name,
-        role,
+        user_id: row.user_id,
+        name: row.name,
+        role: row.role,
     }))
 }
 
 /// The live tokens of `user_id`, oldest first.
 pub async fn list(db: &SqlitePool, user_id: i64) -> Result<Vec<TokenInfo>, sqlx::Error> {
-    sqlx::query_as(
-        "SELECT id, label, created_at, expires_at, last_used_at FROM credentials
-         WHERE user_id = ? AND kind = 'token' AND (expires_at IS NULL OR expires_at > ?)
-         ORDER BY id",
-    )
-    .bind(user_id)
-    .bind(db::now())
-    .fetch_all(db)
-    .await
+    store::live_tokens(db, user_id, &db::now()).await
 }
 
 /// How many live tokens `user_id` holds.
 pub async fn count_live(db: &SqlitePool, user_id: i64) -> Result<i64, sqlx::Error> {
-    sqlx::query_scalar(
-        "SELECT COUNT(*) FROM credentials
-         WHERE user_id = ? AND kind = 'token' AND (expires_at IS NULL OR expires_at > ?)",
-    )
-    .bind(user_id)
-    .bind(db::now())
-    .fetch_one(db)
-    .await
+    store::count_live_tokens(db, user_id, &db::now()).await
 }
 
 /// Revoke token `id` if `owner` holds it (any owner when `None`); true if it did.
 pub async fn revoke(db: &SqlitePool, id: i64, owner: Option<i64>) -> Result<bool, sqlx::Error> {
-    let n = sqlx::query(
-        "DELETE FROM credentials WHERE id = ?1 AND kind = 'token' AND (?2 IS NULL OR user_id = ?2)",
-    )
-    .bind(id)
-    .bind(owner)
-    .execute(db)
-    .await?
-    .rows_affected();
-    Ok(n > 0)
+    Ok(store::delete_token(db, id, owner).await? > 0)
 }
 
 /// End the credential holding `secret` (a logout), whatever its kind.
 pub async fn revoke_secret(db: &SqlitePool, secret: &str) -> Result<(), sqlx::Error> {
-    sqlx::query("DELETE FROM credentials WHERE secret_sha256 = ?")
-        .bind(sha256_hex(secret))
-        .execute(db)
-        .await?;
-    Ok(())
+    store::delete_credential_by_secret(db, &sha256_hex(secret)).await
 }
 
 /// Delete the expired sessions and tokens; returns how many.
 pub async fn purge_expired(db: &SqlitePool) -> Result<u64, sqlx::Error> {
-    Ok(
-        sqlx::query("DELETE FROM credentials WHERE expires_at IS NOT NULL AND expires_at <= ?")
-            .bind(db::now())
-            .execute(db)
-            .await?
-            .rows_affected(),
-    )
+    store::delete_expired_credentials(db, &db::now()).await
 }
 
 /// Purge expired credentials now and then every `every`, for as long as the

@@ -623,3 +623,76 @@ pub async fn courses_of(pool: &SqlitePool, student_id: i64) -> ApiResult<Vec<(i6
         .fetch_all(pool)
         .await?)
 }
+
+// The scale benchmark's semester (`cartpole-lab bench scale`): the template job's
+// attempt and grade copied in bulk beside the jobs `jobs::store::copy_jobs` made.
+
+/// The largest attempt id and the largest grade id (0 when there is none).
+pub async fn max_ids(pool: &SqlitePool) -> Result<(i64, i64), sqlx::Error> {
+    let a = sqlx::query_scalar!(r#"SELECT COALESCE(MAX(id), 0) AS "n!: i64" FROM attempts"#)
+        .fetch_one(pool)
+        .await?;
+    let g = sqlx::query_scalar!(r#"SELECT COALESCE(MAX(id), 0) AS "n!: i64" FROM grades"#)
+        .fetch_one(pool)
+        .await?;
+    Ok((a, g))
+}
+
+/// The ids the copies start after: attempts, jobs, grades.
+pub struct CopyBases {
+    pub attempt: i64,
+    pub job: i64,
+    pub grade: i64,
+}
+
+/// `m` copies of the attempt of job `template_job` and of its grade: attempt
+/// `b.attempt + i` of assignment `assignment`, by the `students` users after
+/// `first_student` in turn (numbers from 2: the template is attempt 1), for job
+/// `b.job + i`, graded by grade `b.grade + i` (a little lower each); then the
+/// grade's figures written beside each copied attempt.
+pub async fn copy_attempts(
+    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+    template_job: i64,
+    m: i64,
+    b: &CopyBases,
+    assignment: i64,
+    (first_student, students): (i64, i64),
+) -> Result<(), sqlx::Error> {
+    sqlx::query!(
+        "WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n WHERE i < ?1)
+         INSERT INTO attempts (id, assignment_id, student_id, number, job_id, submitted_at, grade_id)
+         SELECT ?2 + i, ?3, ?4 + (i - 1) % ?5, (i - 1) / ?5 + 2, ?6 + i, t.submitted_at, ?7 + i
+         FROM n, attempts t WHERE t.job_id = ?8 ORDER BY i",
+        m,
+        b.attempt,
+        assignment,
+        first_student,
+        students,
+        b.job,
+        b.grade,
+        template_job
+    )
+    .execute(&mut **tx)
+    .await?;
+    sqlx::query!(
+        "WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n WHERE i < ?1)
+         INSERT INTO grades (id, attempt_id, version, total, metrics_json, score_json, error, note, graded_at)
+         SELECT ?2 + i, ?3 + i, g.version, g.total - (i % 17), g.metrics_json, g.score_json, g.error, g.note, g.graded_at
+         FROM n, attempts t JOIN grades g ON g.id = t.grade_id WHERE t.job_id = ?4 ORDER BY i",
+        m,
+        b.grade,
+        b.attempt,
+        template_job
+    )
+    .execute(&mut **tx)
+    .await?;
+    // What the grading writes beside the grade (the gradebook reads the attempt).
+    sqlx::query!(
+        "UPDATE attempts SET total = g.total, grade_version = g.version, graded_at = g.graded_at
+         FROM grades g WHERE g.id = attempts.grade_id AND attempts.id > ?1",
+        b.attempt
+    )
+    .execute(&mut **tx)
+    .await?;
+    Ok(())
+}

@@ -467,3 +467,73 @@ pub async fn interrupt_running(pool: &SqlitePool) -> ApiResult<u64> {
     .await?
     .rows_affected())
 }
+
+// The scale benchmark's semester (`cartpole-lab bench scale`): rows copied from
+// one template job in bulk, with ids from `base + 1`.
+
+/// The largest job id (0 when there is none).
+pub async fn max_id(pool: &SqlitePool) -> Result<i64, sqlx::Error> {
+    sqlx::query_scalar!(r#"SELECT COALESCE(MAX(id), 0) AS "n!: i64" FROM jobs"#)
+        .fetch_one(pool)
+        .await
+}
+
+/// `m` copies of job `template`, ids `base + i` (i = 1..m), owned in turn by the
+/// `owners` users whose ids follow `first_owner`.
+pub async fn copy_jobs(
+    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+    template: i64,
+    m: i64,
+    base: i64,
+    (first_owner, owners): (i64, i64),
+) -> Result<(), sqlx::Error> {
+    sqlx::query!(
+        "WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n WHERE i < ?1)
+         INSERT INTO jobs (id, owner_id, target, configuration, request_json, gains_json, poles_json,
+            duration_s, status, idempotency_key, request_sha256, created_at, started_at, finished_at,
+            stopped_json, metrics_json, telemetry_json, error)
+         SELECT ?2 + i, ?3 + (i - 1) % ?4, t.target, t.configuration, t.request_json, t.gains_json,
+            t.poles_json, t.duration_s, t.status, NULL, t.request_sha256, t.created_at, t.started_at,
+            t.finished_at, t.stopped_json, t.metrics_json, t.telemetry_json, t.error
+         FROM n, jobs t WHERE t.id = ?5 ORDER BY i",
+        m,
+        base,
+        first_owner,
+        owners,
+        template
+    )
+    .execute(&mut **tx)
+    .await?;
+    Ok(())
+}
+
+/// `count` copies of job `template`'s recording, for jobs `base + i` (i = 1..count).
+pub async fn copy_recordings(
+    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+    template: i64,
+    count: i64,
+    base: i64,
+) -> Result<(), sqlx::Error> {
+    sqlx::query!(
+        "WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n WHERE i < ?1)
+         INSERT INTO recordings (job_id, sidecar_json, blob, samples, raw_bytes, codec)
+         SELECT ?2 + i, r.sidecar_json, r.blob, r.samples, r.raw_bytes, r.codec
+         FROM n, recordings r WHERE r.job_id = ?3 ORDER BY i",
+        count,
+        base,
+        template
+    )
+    .execute(&mut **tx)
+    .await?;
+    Ok(())
+}
+
+/// The stored size (bytes) of job `id`'s recording.
+pub async fn recording_stored_bytes(pool: &SqlitePool, id: i64) -> Result<i64, sqlx::Error> {
+    sqlx::query_scalar!(
+        r#"SELECT LENGTH(blob) AS "n!: i64" FROM recordings WHERE job_id = ?"#,
+        id
+    )
+    .fetch_one(pool)
+    .await
+}

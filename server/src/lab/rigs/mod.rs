@@ -11,7 +11,6 @@ pub mod store;
 pub mod tokens;
 
 use crate::lab::error::{ApiError, ApiResult};
-use crate::lab::job_status::JobStatus;
 use driver::RigDriver;
 use rt_loop::RigParams;
 use serde::Serialize;
@@ -99,13 +98,7 @@ impl RigRuntime {
         if let Ok(mut p) = self.params.write() {
             *p = params;
         }
-        sqlx::query("UPDATE rigs SET params_json = ?, backend = ?, device = ? WHERE name = ?")
-            .bind(json)
-            .bind(backend)
-            .bind(device)
-            .bind(&self.name)
-            .execute(db)
-            .await?;
+        store::set_declared(db, &self.name, &json, backend, device).await?;
         Ok(())
     }
 
@@ -175,12 +168,7 @@ impl RigRuntime {
     pub(crate) async fn set_status(&self, db: &SqlitePool, status: &'static str, job: Option<i64>) {
         // `send_replace`: the value changes even with no spectator subscribed.
         self.status.send_replace(RigStatus { status, job });
-        if let Err(e) = sqlx::query("UPDATE rigs SET status = ? WHERE name = ?")
-            .bind(status)
-            .bind(&self.name)
-            .execute(db)
-            .await
-        {
+        if let Err(e) = store::set_status(db, &self.name, status).await {
             tracing::error!("rig {}: status: {e}", self.name);
         }
     }
@@ -268,10 +256,7 @@ pub async fn remote_specs(db: &SqlitePool, local: &[String]) -> anyhow::Result<V
 
 /// The model last stored for a rig (its agent's declaration), if any.
 async fn last_declared(db: &SqlitePool, name: &str) -> anyhow::Result<Option<RigParams>> {
-    let json: Option<String> = sqlx::query_scalar("SELECT params_json FROM rigs WHERE name = ?")
-        .bind(name)
-        .fetch_optional(db)
-        .await?;
+    let json = store::params_json(db, name).await?;
     Ok(json.and_then(|j| serde_json::from_str(&j).ok()))
 }
 
@@ -284,20 +269,19 @@ async fn register_one(db: &SqlitePool, s: RigSpec) -> anyhow::Result<RigRuntime>
         "offline"
     };
     let attached = if s.link.is_some() { "agent" } else { "local" };
-    sqlx::query(
-        "INSERT INTO rigs (name, backend, device, params_file, params_json, status, attached) VALUES (?, ?, ?, ?, ?, ?, ?)
-         ON CONFLICT(name) DO UPDATE SET backend = excluded.backend, device = excluded.device,
-            params_file = excluded.params_file, params_json = excluded.params_json, status = excluded.status,
-            attached = excluded.attached",
+    let params_json = serde_json::to_string(&s.params)?;
+    store::upsert(
+        db,
+        &store::NewRig {
+            name: &s.name,
+            backend: s.backend,
+            device: s.device.as_deref(),
+            params_file: s.params_file.as_deref(),
+            params_json: &params_json,
+            status,
+            attached,
+        },
     )
-    .bind(&s.name)
-    .bind(s.backend)
-    .bind(&s.device)
-    .bind(&s.params_file)
-    .bind(serde_json::to_string(&s.params)?)
-    .bind(status)
-    .bind(attached)
-    .execute(db)
     .await?;
     Ok(RigRuntime {
         name: s.name,
@@ -331,28 +315,18 @@ pub struct RigView {
 
 /// A rig's row with its queue, running job, current slot and link.
 pub async fn view(db: &SqlitePool, rig: &RigRuntime) -> ApiResult<RigView> {
-    type Row = (
-        String,
-        String,
-        Option<String>,
-        Option<String>,
-        String,
-        bool,
-        String,
-    );
-    let row: Option<Row> = sqlx::query_as(
-        "SELECT name, backend, device, params_file, status, open_queue, attached FROM rigs WHERE name = ?",
-    )
-    .bind(&rig.name)
-    .fetch_optional(db)
-    .await?;
-    let (name, backend, device, params_file, status, open_queue, attached) =
-        row.ok_or_else(|| ApiError::not_found("rig"))?;
-    let running_job = sqlx::query_scalar("SELECT id FROM jobs WHERE target = ? AND status = ?")
-        .bind(&name)
-        .bind(JobStatus::Running)
-        .fetch_optional(db)
-        .await?;
+    let store::RigRow {
+        name,
+        backend,
+        device,
+        params_file,
+        status,
+        open_queue,
+        attached,
+    } = store::row(db, &rig.name)
+        .await?
+        .ok_or_else(|| ApiError::not_found("rig"))?;
+    let running_job = store::running_job(db, &name).await?;
     Ok(RigView {
         queued: queue::queued_count(db, &name).await?,
         current_slot: slots::current_slot(db, &name).await?,
@@ -370,12 +344,7 @@ pub async fn view(db: &SqlitePool, rig: &RigRuntime) -> ApiResult<RigView> {
 
 /// Set whether a rig's queue is open to everyone (else only a slot's holder runs).
 pub async fn set_open_queue(db: &SqlitePool, name: &str, open: bool) -> ApiResult<()> {
-    sqlx::query("UPDATE rigs SET open_queue = ? WHERE name = ?")
-        .bind(open)
-        .bind(name)
-        .execute(db)
-        .await?;
-    Ok(())
+    Ok(store::set_open_queue(db, name, open).await?)
 }
 
 /// Bring an offline rig back to idle (after someone looked at it); 409 when its

@@ -2,16 +2,16 @@
 //! submission order; the student served longest ago goes first), restricted to a
 //! booked slot's holder while the slot is in effect.
 
+use super::store::queue as store;
 use crate::db;
 use crate::lab::error::ApiResult;
-use crate::lab::job_status::JobStatus;
 use sqlx::SqlitePool;
 use std::collections::BTreeMap;
 
 /// Time (s) a job takes beyond its duration: precheck-free start, arming, stop.
 pub const OVERHEAD_S: f64 = 1.0;
 
-#[derive(Debug, Clone, sqlx::FromRow)]
+#[derive(Debug, Clone)]
 pub struct QueuedJob {
     pub id: i64,
     pub owner_id: i64,
@@ -47,31 +47,14 @@ pub fn round_robin(queued: &[QueuedJob], last_start: &BTreeMap<i64, String>) -> 
 
 /// The rig's queued jobs in the order they will start (open queue).
 pub async fn ordered(pool: &SqlitePool, rig: &str) -> ApiResult<Vec<QueuedJob>> {
-    let queued: Vec<QueuedJob> = sqlx::query_as(
-        "SELECT id, owner_id, duration_s FROM jobs WHERE target = ? AND status = ? ORDER BY id",
-    )
-    .bind(rig)
-    .bind(JobStatus::Queued)
-    .fetch_all(pool)
-    .await?;
-    let last: Vec<(i64, String)> = sqlx::query_as(
-        "SELECT owner_id, MAX(started_at) FROM jobs WHERE target = ? AND started_at IS NOT NULL GROUP BY owner_id",
-    )
-    .bind(rig)
-    .fetch_all(pool)
-    .await?;
+    let queued = store::queued(pool, rig).await?;
+    let last = store::last_starts(pool, rig).await?;
     Ok(round_robin(&queued, &last.into_iter().collect()))
 }
 
 /// Seconds until the running job on the rig ends (0 if none).
 async fn running_remaining_s(pool: &SqlitePool, rig: &str) -> ApiResult<f64> {
-    let row: Option<(Option<String>, f64)> =
-        sqlx::query_as("SELECT started_at, duration_s FROM jobs WHERE target = ? AND status = ?")
-            .bind(rig)
-            .bind(JobStatus::Running)
-            .fetch_optional(pool)
-            .await?;
-    Ok(match row {
+    Ok(match store::running_times(pool, rig).await? {
         Some((Some(started), d)) => {
             let elapsed = db::parse_time(&started)
                 .map(|s| (time::OffsetDateTime::now_utc() - s).as_seconds_f64())
@@ -93,26 +76,12 @@ pub async fn place(pool: &SqlitePool, rig: &str, id: i64) -> ApiResult<Option<(u
 }
 
 pub async fn queued_count(pool: &SqlitePool, rig: &str) -> ApiResult<i64> {
-    Ok(
-        sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE target = ? AND status = ?")
-            .bind(rig)
-            .bind(JobStatus::Queued)
-            .fetch_one(pool)
-            .await?,
-    )
+    Ok(store::queued_count(pool, rig).await?)
 }
 
 /// The holder of the booked slot in effect on the rig now, if any.
 pub async fn slot_holder(pool: &SqlitePool, rig: &str) -> ApiResult<Option<i64>> {
-    let now = db::now();
-    Ok(sqlx::query_scalar(
-        "SELECT booked_by FROM slots WHERE rig = ? AND start_at <= ?2 AND end_at > ?2 AND booked_by IS NOT NULL LIMIT 1",
-    )
-    .bind(rig)
-    .bind(now)
-    .fetch_optional(pool)
-    .await?
-    .flatten())
+    Ok(store::slot_holder(pool, rig, &db::now()).await?)
 }
 
 /// The job that may start on the rig now, if any.
@@ -124,11 +93,7 @@ pub async fn next_eligible(pool: &SqlitePool, rig: &str) -> ApiResult<Option<i64
     if let Some(holder) = slot_holder(pool, rig).await? {
         return Ok(order.iter().find(|j| j.owner_id == holder).map(|j| j.id));
     }
-    let open: bool = sqlx::query_scalar("SELECT open_queue FROM rigs WHERE name = ?")
-        .bind(rig)
-        .fetch_optional(pool)
-        .await?
-        .unwrap_or(false);
+    let open = super::store::open_queue(pool, rig).await?.unwrap_or(false);
     Ok(if open {
         order.first().map(|j| j.id)
     } else {

@@ -2,6 +2,7 @@
 //! students book and cancel them; while a booked slot is in effect only its holder's
 //! jobs start on that rig (see `queue::next_eligible`).
 
+use super::store::slots as store;
 use crate::db;
 use crate::lab::accounts::{CurrentUser, Role};
 use crate::lab::courses::is_member;
@@ -13,7 +14,7 @@ use sqlx::SqlitePool;
 /// Longest slot (h).
 const MAX_SLOT_H: i64 = 8;
 
-#[derive(Debug, Clone, sqlx::FromRow)]
+#[derive(Debug, Clone)]
 pub struct SlotRow {
     pub id: i64,
     pub rig: String,
@@ -26,10 +27,6 @@ pub struct SlotRow {
     pub booked_by: Option<String>,
     pub created_by: i64,
 }
-
-const SELECT: &str = "SELECT s.id, s.rig, s.start_at, s.end_at, s.course_id, s.student_id, st.name AS student,
-    s.booked_by AS booked_by_id, b.name AS booked_by, s.created_by
-    FROM slots s LEFT JOIN users st ON st.id = s.student_id LEFT JOIN users b ON b.id = s.booked_by";
 
 #[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct Slot {
@@ -58,9 +55,7 @@ impl From<SlotRow> for Slot {
 
 /// A slot by id; 404 if there is none.
 pub async fn slot_row(db: &SqlitePool, id: i64) -> ApiResult<SlotRow> {
-    sqlx::query_as(&format!("{SELECT} WHERE s.id = ?"))
-        .bind(id)
-        .fetch_optional(db)
+    store::by_id(db, id)
         .await?
         .ok_or_else(|| ApiError::not_found("slot"))
 }
@@ -83,14 +78,7 @@ pub async fn may_see(db: &SqlitePool, user: &CurrentUser, s: &SlotRow) -> ApiRes
 
 /// The slot in effect on a rig now (booked or not), as JSON.
 pub async fn current_slot(db: &SqlitePool, rig: &str) -> ApiResult<Option<Value>> {
-    let now = db::now();
-    let row: Option<SlotRow> = sqlx::query_as(&format!(
-        "{SELECT} WHERE s.rig = ? AND s.start_at <= ?2 AND s.end_at > ?2 LIMIT 1"
-    ))
-    .bind(rig)
-    .bind(now)
-    .fetch_optional(db)
-    .await?;
+    let row = store::in_effect(db, rig, &db::now()).await?;
     Ok(row.map(|r| serde_json::to_value(Slot::from(r)).unwrap_or_default()))
 }
 
@@ -121,15 +109,7 @@ async fn refuse_overlap(
     end: &str,
     except: Option<i64>,
 ) -> ApiResult<()> {
-    let overlap: i64 = sqlx::query_scalar(
-        "SELECT COUNT(*) FROM slots WHERE rig = ? AND start_at < ? AND end_at > ? AND id != ?",
-    )
-    .bind(rig)
-    .bind(end)
-    .bind(start)
-    .bind(except.unwrap_or(-1))
-    .fetch_one(&mut **tx)
-    .await?;
+    let overlap = store::count_overlapping(tx, rig, start, end, except.unwrap_or(-1)).await?;
     if overlap > 0 {
         return Err(ApiError::validation(
             "start",
@@ -150,18 +130,14 @@ pub async fn create(
 ) -> ApiResult<i64> {
     let mut tx = db.begin().await?;
     refuse_overlap(&mut tx, rig, start, end, None).await?;
-    let id = sqlx::query(
-        "INSERT INTO slots (rig, start_at, end_at, course_id, student_id, created_by) VALUES (?, ?, ?, ?, ?, ?)",
+    let id = store::insert(
+        &mut tx,
+        rig,
+        (start, end),
+        (course_id, student_id),
+        created_by,
     )
-    .bind(rig)
-    .bind(start)
-    .bind(end)
-    .bind(course_id)
-    .bind(student_id)
-    .bind(created_by)
-    .execute(&mut *tx)
-    .await?
-    .last_insert_rowid();
+    .await?;
     tx.commit().await?;
     Ok(id)
 }
@@ -170,12 +146,7 @@ pub async fn create(
 pub async fn move_to(db: &SqlitePool, id: i64, rig: &str, start: &str, end: &str) -> ApiResult<()> {
     let mut tx = db.begin().await?;
     refuse_overlap(&mut tx, rig, start, end, Some(id)).await?;
-    sqlx::query("UPDATE slots SET start_at = ?, end_at = ? WHERE id = ?")
-        .bind(start)
-        .bind(end)
-        .bind(id)
-        .execute(&mut *tx)
-        .await?;
+    store::set_times(&mut tx, id, start, end).await?;
     tx.commit().await?;
     Ok(())
 }
@@ -186,13 +157,7 @@ pub async fn upcoming_visible(
     rig: &str,
     user: &CurrentUser,
 ) -> ApiResult<Vec<Slot>> {
-    let rows: Vec<SlotRow> = sqlx::query_as(&format!(
-        "{SELECT} WHERE s.rig = ? AND s.end_at > ? ORDER BY s.start_at"
-    ))
-    .bind(rig)
-    .bind(db::now())
-    .fetch_all(db)
-    .await?;
+    let rows = store::not_ended(db, rig, &db::now()).await?;
     let mut out = Vec::new();
     for r in rows {
         if may_see(db, user, &r).await? {
@@ -208,12 +173,7 @@ pub async fn book(db: &SqlitePool, s: &SlotRow, user: &CurrentUser) -> ApiResult
     if s.end_at <= db::now() {
         return Err(ApiError::conflict("the slot is over"));
     }
-    let r = sqlx::query("UPDATE slots SET booked_by = ? WHERE id = ? AND booked_by IS NULL")
-        .bind(user.id)
-        .bind(s.id)
-        .execute(db)
-        .await?;
-    if r.rows_affected() == 0 {
+    if !store::book(db, s.id, user.id).await? {
         return Err(ApiError::conflict("the slot is already booked"));
     }
     Ok(())
@@ -221,18 +181,10 @@ pub async fn book(db: &SqlitePool, s: &SlotRow, user: &CurrentUser) -> ApiResult
 
 /// Free a slot's booking.
 pub async fn unbook(db: &SqlitePool, id: i64) -> ApiResult<()> {
-    sqlx::query("UPDATE slots SET booked_by = NULL WHERE id = ?")
-        .bind(id)
-        .execute(db)
-        .await?;
-    Ok(())
+    Ok(store::unbook(db, id).await?)
 }
 
 /// Delete a slot.
 pub async fn delete(db: &SqlitePool, id: i64) -> ApiResult<()> {
-    sqlx::query("DELETE FROM slots WHERE id = ?")
-        .bind(id)
-        .execute(db)
-        .await?;
-    Ok(())
+    Ok(store::delete(db, id).await?)
 }

@@ -2,6 +2,7 @@
 //! live in their own table, which no user check reads). Only the SHA-256 of the
 //! secret is stored; a revoked token stays listed with its revocation time.
 
+use super::store::tokens as store;
 use crate::db;
 use crate::lab::error::{ApiError, ApiResult};
 use base64::Engine;
@@ -44,14 +45,7 @@ pub async fn issue(db: &SqlitePool, rig: &str) -> ApiResult<(i64, String)> {
         "{PREFIX}{}",
         base64::engine::general_purpose::URL_SAFE_NO_PAD.encode(b)
     );
-    let id =
-        sqlx::query("INSERT INTO rig_tokens (rig, secret_sha256, created_at) VALUES (?, ?, ?)")
-            .bind(rig)
-            .bind(sha256_hex(&secret))
-            .bind(db::now())
-            .execute(db)
-            .await?
-            .last_insert_rowid();
+    let id = store::insert(db, rig, &sha256_hex(&secret), &db::now()).await?;
     Ok((id, secret))
 }
 
@@ -60,59 +54,26 @@ pub async fn authenticate(db: &SqlitePool, secret: &str) -> ApiResult<Option<(i6
     if secret.len() > MAX_SECRET || !secret.starts_with(PREFIX) {
         return Ok(None);
     }
-    let row: Option<(i64, String)> = sqlx::query_as(
-        "SELECT id, rig FROM rig_tokens WHERE secret_sha256 = ? AND revoked_at IS NULL",
-    )
-    .bind(sha256_hex(secret))
-    .fetch_optional(db)
-    .await?;
+    let row = store::live_by_secret(db, &sha256_hex(secret)).await?;
     if let Some((id, _)) = &row {
-        sqlx::query("UPDATE rig_tokens SET last_used_at = ? WHERE id = ?")
-            .bind(db::now())
-            .bind(id)
-            .execute(db)
-            .await?;
+        store::set_used(db, *id, &db::now()).await?;
     }
     Ok(row)
 }
 
 /// Whether token `id` is still live (checked on every heartbeat of its link).
 pub async fn is_live(db: &SqlitePool, id: i64) -> ApiResult<bool> {
-    let n: i64 =
-        sqlx::query_scalar("SELECT COUNT(*) FROM rig_tokens WHERE id = ? AND revoked_at IS NULL")
-            .bind(id)
-            .fetch_one(db)
-            .await?;
-    Ok(n > 0)
+    Ok(store::is_live(db, id).await?)
 }
 
 /// Every token, newest first.
 pub async fn list(db: &SqlitePool) -> ApiResult<Vec<RigToken>> {
-    type Row = (i64, String, String, Option<String>, Option<String>);
-    let rows: Vec<Row> = sqlx::query_as(
-        "SELECT id, rig, created_at, last_used_at, revoked_at FROM rig_tokens ORDER BY id DESC LIMIT 1000",
-    )
-    .fetch_all(db)
-    .await?;
-    Ok(rows
-        .into_iter()
-        .map(|(id, rig, created_at, last_used_at, revoked_at)| RigToken {
-            id,
-            rig,
-            created_at,
-            last_used_at,
-            revoked_at,
-        })
-        .collect())
+    Ok(store::newest(db).await?)
 }
 
 /// Revoke token `id` (again is fine); the token as it now is.
 pub async fn revoke(db: &SqlitePool, id: i64) -> ApiResult<RigToken> {
-    sqlx::query("UPDATE rig_tokens SET revoked_at = ? WHERE id = ? AND revoked_at IS NULL")
-        .bind(db::now())
-        .bind(id)
-        .execute(db)
-        .await?;
+    store::revoke(db, id, &db::now()).await?;
     list(db)
         .await?
         .into_iter()
@@ -122,9 +83,5 @@ pub async fn revoke(db: &SqlitePool, id: i64) -> ApiResult<RigToken> {
 
 /// The names of the rigs that have a live token (served by agents).
 pub async fn rigs_with_tokens(db: &SqlitePool) -> ApiResult<Vec<String>> {
-    Ok(sqlx::query_scalar(
-        "SELECT DISTINCT rig FROM rig_tokens WHERE revoked_at IS NULL ORDER BY rig",
-    )
-    .fetch_all(db)
-    .await?)
+    Ok(store::rigs_with_live_tokens(db).await?)
 }
