@@ -91,24 +91,26 @@ pub async fn insert(
         .map(serde_json::to_string)
         .transpose()
         .map_err(ApiError::internal)?;
-    let res = sqlx::query(
+    let (target, configuration) = (sub.target.name(), sub.configuration.name());
+    let (now, queued) = (db::now(), JobStatus::Queued);
+    let res = sqlx::query!(
         "INSERT INTO jobs (owner_id, target, configuration, request_json, gains_json, poles_json, duration_s,
             status, idempotency_key, request_sha256, created_at)
          SELECT ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?12, ?8, ?9, ?10
          WHERE (SELECT COUNT(*) FROM jobs WHERE owner_id = ?1 AND target = ?2 AND status = ?12) < ?11",
+        owner,
+        target,
+        configuration,
+        request,
+        gains,
+        poles,
+        sub.duration_s,
+        idempotency_key,
+        hash,
+        now,
+        queued_limit,
+        queued
     )
-    .bind(owner)
-    .bind(sub.target.name())
-    .bind(sub.configuration.name())
-    .bind(&request)
-    .bind(gains)
-    .bind(poles)
-    .bind(sub.duration_s)
-    .bind(idempotency_key)
-    .bind(&hash)
-    .bind(db::now())
-    .bind(queued_limit)
-    .bind(JobStatus::Queued)
     .execute(pool)
     .await;
     match res {
@@ -134,13 +136,14 @@ async fn by_idempotency(
     key: &str,
     hash: &str,
 ) -> ApiResult<Option<Inserted>> {
-    let row: Option<(i64, String)> = sqlx::query_as(
-        "SELECT id, request_sha256 FROM jobs WHERE owner_id = ? AND idempotency_key = ?",
+    let row = sqlx::query!(
+        r#"SELECT id AS "id!", request_sha256 FROM jobs WHERE owner_id = ? AND idempotency_key = ?"#,
+        owner,
+        key
     )
-    .bind(owner)
-    .bind(key)
     .fetch_optional(pool)
-    .await?;
+    .await?
+    .map(|r| (r.id, r.request_sha256));
     match row {
         Some((id, h)) if h == hash => Ok(Some(Inserted::Existing(id))),
         Some(_) => Err(
@@ -152,10 +155,16 @@ async fn by_idempotency(
 }
 
 pub async fn get(pool: &SqlitePool, id: i64) -> ApiResult<Option<JobRow>> {
-    Ok(sqlx::query_as(&format!("{SELECT} WHERE j.id = ?"))
-        .bind(id)
-        .fetch_optional(pool)
-        .await?)
+    Ok(sqlx::query_as!(
+        JobRow,
+        r#"SELECT j.id AS "id!", j.owner_id, u.name AS owner_name, j.target, j.configuration, j.request_json,
+    j.gains_json, j.poles_json, j.duration_s, j.status AS "status: JobStatus", j.request_sha256, j.created_at,
+    j.started_at, j.finished_at, j.stopped_json, j.metrics_json, j.telemetry_json, j.error
+    FROM jobs j JOIN users u ON u.id = j.owner_id WHERE j.id = ?"#,
+        id
+    )
+    .fetch_optional(pool)
+    .await?)
 }
 
 /// Whose jobs a list shows.
@@ -215,21 +224,23 @@ pub fn list_sql(visible: Visible, by_status: bool) -> String {
 
 /// How many queued virtual jobs are older than job `id` (its place in the pool's queue).
 pub async fn virtual_queued_before(pool: &SqlitePool, id: i64) -> ApiResult<i64> {
-    Ok(sqlx::query_scalar(
-        "SELECT COUNT(*) FROM jobs WHERE target = 'virtual' AND status = ? AND id < ?",
+    let queued = JobStatus::Queued;
+    Ok(sqlx::query_scalar!(
+        r#"SELECT COUNT(*) AS "n!: i64" FROM jobs WHERE target = 'virtual' AND status = ? AND id < ?"#,
+        queued,
+        id
     )
-    .bind(JobStatus::Queued)
-    .bind(id)
     .fetch_one(pool)
     .await?)
 }
 
 /// The queued virtual jobs, oldest first.
 pub async fn virtual_queued(pool: &SqlitePool) -> ApiResult<Vec<i64>> {
-    Ok(sqlx::query_scalar(
-        "SELECT id FROM jobs WHERE target = 'virtual' AND status = ? ORDER BY id",
+    let queued = JobStatus::Queued;
+    Ok(sqlx::query_scalar!(
+        r#"SELECT id AS "id!" FROM jobs WHERE target = 'virtual' AND status = ? ORDER BY id"#,
+        queued
     )
-    .bind(JobStatus::Queued)
     .fetch_all(pool)
     .await?)
 }
@@ -237,14 +248,16 @@ pub async fn virtual_queued(pool: &SqlitePool) -> ApiResult<Vec<i64>> {
 /// Queued -> running. False if the job is no longer queued or (for a rig) another
 /// job runs there: the unique index refuses it, whatever the caller believed.
 pub async fn mark_running(pool: &SqlitePool, id: i64) -> ApiResult<bool> {
-    let res =
-        sqlx::query("UPDATE jobs SET status = ?1, started_at = ?2 WHERE id = ?3 AND status = ?4")
-            .bind(JobStatus::Running)
-            .bind(db::now())
-            .bind(id)
-            .bind(JobStatus::Queued)
-            .execute(pool)
-            .await;
+    let (running, now, queued) = (JobStatus::Running, db::now(), JobStatus::Queued);
+    let res = sqlx::query!(
+        "UPDATE jobs SET status = ?1, started_at = ?2 WHERE id = ?3 AND status = ?4",
+        running,
+        now,
+        id,
+        queued
+    )
+    .execute(pool)
+    .await;
     match res {
         Ok(r) => Ok(r.rows_affected() == 1),
         Err(sqlx::Error::Database(e)) if e.is_unique_violation() => Ok(false),
@@ -316,34 +329,36 @@ pub async fn finish(pool: &SqlitePool, id: i64, out: Outcome<'_>) -> ApiResult<b
         .map_err(ApiError::internal)?);
     let telemetry = out.telemetry.map(|t| t.to_string());
     let mut tx = pool.begin().await?;
-    let r = sqlx::query(
+    let (now, queued, running) = (db::now(), JobStatus::Queued, JobStatus::Running);
+    let r = sqlx::query!(
         "UPDATE jobs SET status = ?1, finished_at = ?2, stopped_json = ?3, metrics_json = ?4, telemetry_json = ?5, error = ?6
          WHERE id = ?7 AND status IN (?8, ?9)",
+        out.status,
+        now,
+        stopped,
+        metrics,
+        telemetry,
+        out.error,
+        id,
+        queued,
+        running
     )
-    .bind(out.status)
-    .bind(db::now())
-    .bind(stopped)
-    .bind(metrics)
-    .bind(telemetry)
-    .bind(out.error)
-    .bind(id)
-    .bind(JobStatus::Queued)
-    .bind(JobStatus::Running)
     .execute(&mut *tx)
     .await?;
     if r.rows_affected() == 0 {
         return Ok(false);
     }
     if let (Some(rec), Some((side, csv, raw))) = (out.recording, blob) {
-        sqlx::query(
+        let (samples, raw) = (rec.len() as i64, raw as i64);
+        sqlx::query!(
             "INSERT OR REPLACE INTO recordings (job_id, sidecar_json, codec, blob, samples, raw_bytes) VALUES (?, ?, ?, ?, ?, ?)",
+            id,
+            side,
+            CODEC,
+            csv,
+            samples,
+            raw
         )
-        .bind(id)
-        .bind(side)
-        .bind(CODEC)
-        .bind(csv)
-        .bind(rec.len() as i64)
-        .bind(raw as i64)
         .execute(&mut *tx)
         .await?;
     }
@@ -383,20 +398,20 @@ fn blob_csv(codec: &str, blob: &[u8]) -> ApiResult<String> {
 
 /// A job's recording as stored: (sidecar JSON, CSV text).
 pub async fn recording_texts(pool: &SqlitePool, id: i64) -> ApiResult<Option<(String, String)>> {
-    let row: Option<(String, String, Vec<u8>)> =
-        sqlx::query_as("SELECT sidecar_json, codec, blob FROM recordings WHERE job_id = ?")
-            .bind(id)
-            .fetch_optional(pool)
-            .await?;
-    row.map(|(side, codec, blob)| Ok((side, blob_csv(&codec, &blob)?)))
+    let row = sqlx::query!(
+        "SELECT sidecar_json, codec, blob FROM recordings WHERE job_id = ?",
+        id
+    )
+    .fetch_optional(pool)
+    .await?;
+    row.map(|r| Ok((r.sidecar_json, blob_csv(&r.codec, &r.blob)?)))
         .transpose()
 }
 
 /// A job's recording's sidecar (`recording.json`), without reading its samples.
 pub async fn recording_sidecar(pool: &SqlitePool, id: i64) -> ApiResult<Option<String>> {
     Ok(
-        sqlx::query_scalar("SELECT sidecar_json FROM recordings WHERE job_id = ?")
-            .bind(id)
+        sqlx::query_scalar!("SELECT sidecar_json FROM recordings WHERE job_id = ?", id)
             .fetch_optional(pool)
             .await?,
     )
@@ -409,12 +424,16 @@ pub async fn recording_sidecar(pool: &SqlitePool, id: i64) -> ApiResult<Option<S
 pub async fn migrate_recordings(pool: &SqlitePool, batch: i64) -> ApiResult<u64> {
     let mut done = 0u64;
     loop {
-        let rows: Vec<(i64, Vec<u8>)> =
-            sqlx::query_as("SELECT job_id, blob FROM recordings WHERE codec = ? LIMIT ?")
-                .bind(CODEC_DEFLATE)
-                .bind(batch)
-                .fetch_all(pool)
-                .await?;
+        let rows: Vec<(i64, Vec<u8>)> = sqlx::query!(
+            r#"SELECT job_id AS "job_id!", blob FROM recordings WHERE codec = ? LIMIT ?"#,
+            CODEC_DEFLATE,
+            batch
+        )
+        .fetch_all(pool)
+        .await?
+        .into_iter()
+        .map(|r| (r.job_id, r.blob))
+        .collect();
         if rows.is_empty() {
             return Ok(done);
         }
@@ -431,13 +450,15 @@ pub async fn migrate_recordings(pool: &SqlitePool, batch: i64) -> ApiResult<u64>
         .map_err(ApiError::internal)??;
         let mut tx = pool.begin().await?;
         for (id, blob) in encoded {
-            sqlx::query("UPDATE recordings SET blob = ?, codec = ? WHERE job_id = ? AND codec = ?")
-                .bind(blob)
-                .bind(CODEC)
-                .bind(id)
-                .bind(CODEC_DEFLATE)
-                .execute(&mut *tx)
-                .await?;
+            sqlx::query!(
+                "UPDATE recordings SET blob = ?, codec = ? WHERE job_id = ? AND codec = ?",
+                blob,
+                CODEC,
+                id,
+                CODEC_DEFLATE
+            )
+            .execute(&mut *tx)
+            .await?;
             done += 1;
         }
         tx.commit().await?;
@@ -456,13 +477,14 @@ pub async fn recording(pool: &SqlitePool, id: i64) -> ApiResult<Option<Recording
 
 /// At start: whatever was running when the server stopped did not finish.
 pub async fn interrupt_running(pool: &SqlitePool) -> ApiResult<u64> {
-    Ok(sqlx::query(
+    let (interrupted, now, running) = (JobStatus::Interrupted, db::now(), JobStatus::Running);
+    Ok(sqlx::query!(
         "UPDATE jobs SET status = ?1, finished_at = ?2, error = 'the server stopped during the run'
          WHERE status = ?3",
+        interrupted,
+        now,
+        running
     )
-    .bind(JobStatus::Interrupted)
-    .bind(db::now())
-    .bind(JobStatus::Running)
     .execute(pool)
     .await?
     .rows_affected())
