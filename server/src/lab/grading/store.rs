@@ -48,24 +48,26 @@ pub async fn insert(
 ) -> ApiResult<i64> {
     let now = db::now();
     let mut tx = pool.begin().await?;
-    let id: i64 = sqlx::query_scalar(
-        "INSERT INTO assignments (course_id, created_by, current_version, gradebook, created_at)
-         VALUES (?, ?, 1, ?, ?) RETURNING id",
+    let policy = policy.as_str();
+    let id = sqlx::query_scalar!(
+        r#"INSERT INTO assignments (course_id, created_by, current_version, gradebook, created_at)
+         VALUES (?, ?, 1, ?, ?) RETURNING id AS "id!""#,
+        course_id,
+        user_id,
+        policy,
+        now
     )
-    .bind(course_id)
-    .bind(user_id)
-    .bind(policy.as_str())
-    .bind(&now)
     .fetch_one(&mut *tx)
     .await?;
-    sqlx::query(
+    let spec = to_json(spec)?;
+    sqlx::query!(
         "INSERT INTO assignment_versions (assignment_id, version, spec_json, created_by, created_at)
          VALUES (?, 1, ?, ?, ?)",
+        id,
+        spec,
+        user_id,
+        now
     )
-    .bind(id)
-    .bind(to_json(spec)?)
-    .bind(user_id)
-    .bind(&now)
     .execute(&mut *tx)
     .await?;
     tx.commit().await?;
@@ -80,22 +82,23 @@ pub async fn add_version(
     spec: &Assignment,
 ) -> ApiResult<i64> {
     let mut tx = pool.begin().await?;
-    let v: i64 = sqlx::query_scalar(
-        "UPDATE assignments SET current_version = current_version + 1 WHERE id = ?
-         RETURNING current_version",
+    let v = sqlx::query_scalar!(
+        r#"UPDATE assignments SET current_version = current_version + 1 WHERE id = ?
+         RETURNING current_version AS "v!: i64""#,
+        id
     )
-    .bind(id)
     .fetch_one(&mut *tx)
     .await?;
-    sqlx::query(
+    let (spec, now) = (to_json(spec)?, db::now());
+    sqlx::query!(
         "INSERT INTO assignment_versions (assignment_id, version, spec_json, created_by, created_at)
          VALUES (?, ?, ?, ?, ?)",
+        id,
+        v,
+        spec,
+        user_id,
+        now
     )
-    .bind(id)
-    .bind(v)
-    .bind(to_json(spec)?)
-    .bind(user_id)
-    .bind(db::now())
     .execute(&mut *tx)
     .await?;
     tx.commit().await?;
@@ -103,65 +106,89 @@ pub async fn add_version(
 }
 
 pub async fn set_policy(pool: &SqlitePool, id: i64, policy: Policy) -> ApiResult<()> {
-    sqlx::query("UPDATE assignments SET gradebook = ? WHERE id = ?")
-        .bind(policy.as_str())
-        .bind(id)
-        .execute(pool)
-        .await?;
+    let policy = policy.as_str();
+    sqlx::query!(
+        "UPDATE assignments SET gradebook = ? WHERE id = ?",
+        policy,
+        id
+    )
+    .execute(pool)
+    .await?;
     Ok(())
 }
 
-type Head = (i64, i64, i64, i64, String, String, String);
-
-const HEAD: &str = "SELECT a.id, a.course_id, a.created_by, a.current_version, a.gradebook, a.created_at, v.spec_json
-    FROM assignments a JOIN assignment_versions v
-      ON v.assignment_id = a.id AND v.version = a.current_version";
+/// An assignment's row with its current version's spec, as stored.
+struct Head {
+    id: i64,
+    course_id: i64,
+    created_by: i64,
+    version: i64,
+    policy: String,
+    created_at: String,
+    spec_json: String,
+}
 
 fn row(h: Head) -> ApiResult<AssignmentRow> {
-    let (id, course_id, created_by, version, policy, created_at, spec) = h;
     Ok(AssignmentRow {
-        id,
-        course_id,
-        created_by,
-        version,
-        policy: policy.parse().map_err(ApiError::internal)?,
-        created_at,
-        spec: spec_from(&spec)?,
+        id: h.id,
+        course_id: h.course_id,
+        created_by: h.created_by,
+        version: h.version,
+        policy: h.policy.parse().map_err(ApiError::internal)?,
+        created_at: h.created_at,
+        spec: spec_from(&h.spec_json)?,
     })
 }
 
+// `get` and `list_for_course` read the same columns (a fixed text each).
+
 pub async fn get(pool: &SqlitePool, id: i64) -> ApiResult<Option<AssignmentRow>> {
-    let h: Option<Head> = sqlx::query_as(&format!("{HEAD} WHERE a.id = ?"))
-        .bind(id)
-        .fetch_optional(pool)
-        .await?;
+    let h = sqlx::query_as!(
+        Head,
+        r#"SELECT a.id AS "id!", a.course_id, a.created_by, a.current_version AS version,
+        a.gradebook AS policy, a.created_at, v.spec_json
+    FROM assignments a JOIN assignment_versions v
+      ON v.assignment_id = a.id AND v.version = a.current_version
+    WHERE a.id = ?"#,
+        id
+    )
+    .fetch_optional(pool)
+    .await?;
     h.map(row).transpose()
 }
 
 pub async fn list_for_course(pool: &SqlitePool, course_id: i64) -> ApiResult<Vec<AssignmentRow>> {
-    let hs: Vec<Head> = sqlx::query_as(&format!("{HEAD} WHERE a.course_id = ? ORDER BY a.id"))
-        .bind(course_id)
-        .fetch_all(pool)
-        .await?;
+    let hs = sqlx::query_as!(
+        Head,
+        r#"SELECT a.id AS "id!", a.course_id, a.created_by, a.current_version AS version,
+        a.gradebook AS policy, a.created_at, v.spec_json
+    FROM assignments a JOIN assignment_versions v
+      ON v.assignment_id = a.id AND v.version = a.current_version
+    WHERE a.course_id = ? ORDER BY a.id"#,
+        course_id
+    )
+    .fetch_all(pool)
+    .await?;
     hs.into_iter().map(row).collect()
 }
 
 pub async fn versions(pool: &SqlitePool, id: i64) -> ApiResult<Vec<VersionRow>> {
-    Ok(sqlx::query_as(
+    Ok(sqlx::query_as!(
+        VersionRow,
         "SELECT v.version, v.created_at, u.name AS created_by FROM assignment_versions v
          JOIN users u ON u.id = v.created_by WHERE v.assignment_id = ? ORDER BY v.version",
+        id
     )
-    .bind(id)
     .fetch_all(pool)
     .await?)
 }
 
 pub async fn spec_at(pool: &SqlitePool, id: i64, version: i64) -> ApiResult<Assignment> {
-    let s: String = sqlx::query_scalar(
+    let s = sqlx::query_scalar!(
         "SELECT spec_json FROM assignment_versions WHERE assignment_id = ? AND version = ?",
+        id,
+        version
     )
-    .bind(id)
-    .bind(version)
     .fetch_one(pool)
     .await?;
     spec_from(&s)
@@ -183,35 +210,40 @@ pub async fn reserve_attempt(
     student_id: i64,
     limit: Option<u32>,
 ) -> ApiResult<Reserve> {
-    const USED: &str = "SELECT COUNT(*) FROM attempts t LEFT JOIN jobs j ON j.id = t.job_id
-        WHERE t.assignment_id = ?1 AND t.student_id = ?2
-          AND (j.status IS NULL OR j.status != ?5)";
     let lim = limit.map_or(i64::MAX, i64::from);
-    let r = sqlx::query_as::<_, (i64, i64)>(&format!(
-        "INSERT INTO attempts (assignment_id, student_id, number, submitted_at)
+    let (now, interrupted) = (db::now(), JobStatus::Interrupted);
+    // The count in the insert's condition is `used` below.
+    let r = sqlx::query!(
+        r#"INSERT INTO attempts (assignment_id, student_id, number, submitted_at)
          SELECT ?1, ?2, COALESCE((SELECT MAX(number) FROM attempts WHERE assignment_id = ?1 AND student_id = ?2), 0) + 1, ?4
-         WHERE ({USED}) < ?3
-         RETURNING id, number"
-    ))
-    .bind(assignment_id)
-    .bind(student_id)
-    .bind(lim)
-    .bind(db::now())
-    .bind(JobStatus::Interrupted)
+         WHERE (SELECT COUNT(*) FROM attempts t LEFT JOIN jobs j ON j.id = t.job_id
+                WHERE t.assignment_id = ?1 AND t.student_id = ?2
+                  AND (j.status IS NULL OR j.status != ?5)) < ?3
+         RETURNING id AS "id!", number AS "number!: i64""#,
+        assignment_id,
+        student_id,
+        lim,
+        now,
+        interrupted
+    )
     .fetch_optional(pool)
     .await;
     match r {
-        Ok(Some((attempt_id, number))) => Ok(Reserve::Reserved { attempt_id, number }),
+        Ok(Some(r)) => Ok(Reserve::Reserved {
+            attempt_id: r.id,
+            number: r.number,
+        }),
         Ok(None) => {
-            // The same five parameters (the count uses ?1, ?2 and ?5).
-            let used: i64 = sqlx::query_scalar(USED)
-                .bind(assignment_id)
-                .bind(student_id)
-                .bind(lim)
-                .bind(db::now())
-                .bind(JobStatus::Interrupted)
-                .fetch_one(pool)
-                .await?;
+            let used = sqlx::query_scalar!(
+                r#"SELECT COUNT(*) AS "n!: i64" FROM attempts t LEFT JOIN jobs j ON j.id = t.job_id
+                WHERE t.assignment_id = ?1 AND t.student_id = ?2
+                  AND (j.status IS NULL OR j.status != ?3)"#,
+                assignment_id,
+                student_id,
+                interrupted
+            )
+            .fetch_one(pool)
+            .await?;
             Ok(Reserve::OverLimit { used })
         }
         // Two submissions raced for the same number: the loser is refused as if
@@ -224,32 +256,37 @@ pub async fn reserve_attempt(
 }
 
 pub async fn link_job(pool: &SqlitePool, attempt_id: i64, job_id: i64) -> ApiResult<()> {
-    sqlx::query("UPDATE attempts SET job_id = ? WHERE id = ?")
-        .bind(job_id)
-        .bind(attempt_id)
-        .execute(pool)
-        .await?;
+    sqlx::query!(
+        "UPDATE attempts SET job_id = ? WHERE id = ?",
+        job_id,
+        attempt_id
+    )
+    .execute(pool)
+    .await?;
     Ok(())
 }
 
 pub async fn drop_attempt(pool: &SqlitePool, attempt_id: i64) -> ApiResult<()> {
-    sqlx::query("DELETE FROM attempts WHERE id = ? AND job_id IS NULL")
-        .bind(attempt_id)
-        .execute(pool)
-        .await?;
+    sqlx::query!(
+        "DELETE FROM attempts WHERE id = ? AND job_id IS NULL",
+        attempt_id
+    )
+    .execute(pool)
+    .await?;
     Ok(())
 }
 
 /// Every attempt of an assignment whose job has ended (for re-grading).
 pub async fn finished(pool: &SqlitePool, assignment_id: i64) -> ApiResult<Vec<i64>> {
-    Ok(sqlx::query_scalar(
-        "SELECT t.id FROM attempts t JOIN jobs j ON j.id = t.job_id
+    let (queued, running) = (JobStatus::Queued, JobStatus::Running);
+    Ok(sqlx::query_scalar!(
+        r#"SELECT t.id AS "id!" FROM attempts t JOIN jobs j ON j.id = t.job_id
          WHERE t.assignment_id = ? AND j.status NOT IN (?, ?)
-         ORDER BY t.id",
+         ORDER BY t.id"#,
+        assignment_id,
+        queued,
+        running
     )
-    .bind(assignment_id)
-    .bind(JobStatus::Queued)
-    .bind(JobStatus::Running)
     .fetch_all(pool)
     .await?)
 }
@@ -279,33 +316,34 @@ pub async fn insert_grade(
         None => (None, None, None),
     };
     let mut tx = pool.begin().await?;
-    let id: Option<i64> = sqlx::query_scalar(
-        "INSERT INTO grades (attempt_id, version, total, metrics_json, score_json, error, note, graded_at)
+    let now = db::now();
+    let id = sqlx::query_scalar!(
+        r#"INSERT INTO grades (attempt_id, version, total, metrics_json, score_json, error, note, graded_at)
          SELECT ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8
          WHERE ?9 = 0 OR NOT EXISTS (SELECT 1 FROM grades WHERE attempt_id = ?1)
-         RETURNING id",
+         RETURNING id AS "id!""#,
+        attempt_id,
+        g.version,
+        total,
+        metrics,
+        score,
+        g.error,
+        g.note,
+        now,
+        first
     )
-    .bind(attempt_id)
-    .bind(g.version)
-    .bind(total)
-    .bind(metrics)
-    .bind(score)
-    .bind(g.error)
-    .bind(g.note)
-    .bind(db::now())
-    .bind(first)
     .fetch_optional(&mut *tx)
     .await?;
     // The attempt points at its current grade, and carries what the gradebook
     // reads of it, so that reads take one narrow row.
     if let Some(id) = id {
-        sqlx::query(
+        sqlx::query!(
             "UPDATE attempts SET grade_id = g.id, total = g.total, grade_version = g.version,
                  graded_at = g.graded_at
              FROM grades g WHERE g.id = ?1 AND attempts.id = ?2",
+            id,
+            attempt_id
         )
-        .bind(id)
-        .bind(attempt_id)
         .execute(&mut *tx)
         .await?;
     }
@@ -326,16 +364,17 @@ pub struct AttemptRow {
     pub submitted_at: String,
 }
 
-const ATTEMPTS: &str =
-    "SELECT t.id, t.assignment_id, t.student_id, u.name AS student, t.number, t.job_id,
-    j.status AS job_status, t.submitted_at
-    FROM attempts t JOIN users u ON u.id = t.student_id LEFT JOIN jobs j ON j.id = t.job_id";
-
 pub async fn attempt(pool: &SqlitePool, id: i64) -> ApiResult<Option<AttemptRow>> {
-    Ok(sqlx::query_as(&format!("{ATTEMPTS} WHERE t.id = ?"))
-        .bind(id)
-        .fetch_optional(pool)
-        .await?)
+    Ok(sqlx::query_as!(
+        AttemptRow,
+        r#"SELECT t.id AS "id!", t.assignment_id, t.student_id, u.name AS student, t.number, t.job_id,
+    j.status AS "job_status?", t.submitted_at
+    FROM attempts t JOIN users u ON u.id = t.student_id LEFT JOIN jobs j ON j.id = t.job_id
+    WHERE t.id = ?"#,
+        id
+    )
+    .fetch_optional(pool)
+    .await?)
 }
 
 /// A page of an assignment's attempts, of one student or all, in submission order:
@@ -347,33 +386,53 @@ pub async fn attempts(
     after: i64,
     limit: i64,
 ) -> ApiResult<Vec<AttemptRow>> {
-    Ok(sqlx::query_as(&attempts_sql(student.is_some()))
-        .bind(assignment_id)
-        .bind(after)
-        .bind(limit)
-        .bind(student)
-        .fetch_all(pool)
-        .await?)
+    Ok(match student {
+        None => {
+            sqlx::query_file_as!(
+                AttemptRow,
+                "src/lab/grading/sql/attempts.sql",
+                assignment_id,
+                after,
+                limit
+            )
+            .fetch_all(pool)
+            .await?
+        }
+        Some(student) => {
+            sqlx::query_file_as!(
+                AttemptRow,
+                "src/lab/grading/sql/attempts_of_student.sql",
+                assignment_id,
+                after,
+                limit,
+                student
+            )
+            .fetch_all(pool)
+            .await?
+        }
+    })
 }
 
 /// The statement of `attempts` (?1 assignment, ?2 after, ?3 limit, ?4 student).
 pub fn attempts_sql(one_student: bool) -> String {
-    let filter = if one_student {
-        "t.student_id = ?4 AND t.assignment_id = ?1"
+    if one_student {
+        include_str!("sql/attempts_of_student.sql")
     } else {
-        "t.assignment_id = ?1"
-    };
-    format!("{ATTEMPTS} WHERE {filter} AND t.id > ?2 ORDER BY t.id LIMIT ?3")
+        include_str!("sql/attempts.sql")
+    }
+    .to_string()
 }
 
 /// The attempts (ids) whose job has not been graded yet, with their job: what the
 /// grader has to do at start-up (a restart loses the grading tasks).
 pub async fn pending(pool: &SqlitePool) -> ApiResult<Vec<(i64, i64)>> {
-    Ok(sqlx::query_as(
-        "SELECT t.id, t.job_id FROM attempts t WHERE t.grade_id IS NULL AND t.job_id IS NOT NULL ORDER BY t.id",
+    let rows = sqlx::query!(
+        r#"SELECT t.id AS "id!", t.job_id AS "job_id!" FROM attempts t
+           WHERE t.grade_id IS NULL AND t.job_id IS NOT NULL ORDER BY t.id"#
     )
     .fetch_all(pool)
-    .await?)
+    .await?;
+    Ok(rows.into_iter().map(|r| (r.id, r.job_id)).collect())
 }
 
 /// A stored grade.
@@ -418,14 +477,27 @@ type HistoryTuple = (i64, i64, i64, Option<f64>, Option<String>, String);
 
 /// Every grade of an attempt, oldest first (the last is current).
 pub async fn grades(pool: &SqlitePool, attempt_id: i64) -> ApiResult<Vec<GradeRow>> {
-    let rows: Vec<GradeTuple> = sqlx::query_as(
-        "SELECT id, version, total, metrics_json, score_json, error, note, graded_at
-         FROM grades WHERE attempt_id = ? ORDER BY id",
+    let rows = sqlx::query!(
+        r#"SELECT id AS "id!", version, total, metrics_json, score_json, error, note, graded_at
+         FROM grades WHERE attempt_id = ? ORDER BY id"#,
+        attempt_id
     )
-    .bind(attempt_id)
     .fetch_all(pool)
     .await?;
-    rows.into_iter().map(grade_row).collect()
+    rows.into_iter()
+        .map(|r| {
+            grade_row((
+                r.id,
+                r.version,
+                r.total,
+                r.metrics_json,
+                r.score_json,
+                r.error,
+                r.note,
+                r.graded_at,
+            ))
+        })
+        .collect()
 }
 
 /// The rows of `sql`, whose placeholders are `ids` in order (an `IN (?, ...)` list).
@@ -482,7 +554,7 @@ pub async fn grade_history(
 
 /// The statement of `attempt_of_job` (?1 job, ?2 assignment, ?3 student or null).
 pub fn attempt_of_job_sql() -> String {
-    format!("{ATTEMPTS} WHERE t.job_id = ?1 AND t.assignment_id = ?2 AND (?3 IS NULL OR t.student_id = ?3)")
+    include_str!("sql/attempt_of_job.sql").to_string()
 }
 
 /// The attempt of an assignment that ran a job (of one student, or anyone's).
@@ -492,12 +564,15 @@ pub async fn attempt_of_job(
     job_id: i64,
     student: Option<i64>,
 ) -> ApiResult<Vec<AttemptRow>> {
-    Ok(sqlx::query_as(&attempt_of_job_sql())
-        .bind(job_id)
-        .bind(assignment_id)
-        .bind(student)
-        .fetch_all(pool)
-        .await?)
+    Ok(sqlx::query_file_as!(
+        AttemptRow,
+        "src/lab/grading/sql/attempt_of_job.sql",
+        job_id,
+        assignment_id,
+        student
+    )
+    .fetch_all(pool)
+    .await?)
 }
 
 /// `?1, ?2, ..., ?n`.
@@ -555,11 +630,46 @@ pub async fn gradebook_tallies(
     student: Option<i64>,
     policy: Policy,
 ) -> ApiResult<Vec<Tally>> {
-    let mut rows = sqlx::query_as::<_, Tally>(&gradebook_sql(student.is_some(), policy))
-        .bind(assignment_id)
-        .bind(student)
-        .fetch_all(pool)
-        .await?;
+    let mut rows = match (policy, student) {
+        (Policy::Best, None) => {
+            sqlx::query_file_as!(
+                Tally,
+                "src/lab/grading/sql/gradebook_best_all.sql",
+                assignment_id
+            )
+            .fetch_all(pool)
+            .await?
+        }
+        (Policy::Best, Some(s)) => {
+            sqlx::query_file_as!(
+                Tally,
+                "src/lab/grading/sql/gradebook_best_student.sql",
+                assignment_id,
+                s
+            )
+            .fetch_all(pool)
+            .await?
+        }
+        (Policy::Last, None) => {
+            sqlx::query_file_as!(
+                Tally,
+                "src/lab/grading/sql/gradebook_last_all.sql",
+                assignment_id
+            )
+            .fetch_all(pool)
+            .await?
+        }
+        (Policy::Last, Some(s)) => {
+            sqlx::query_file_as!(
+                Tally,
+                "src/lab/grading/sql/gradebook_last_student.sql",
+                assignment_id,
+                s
+            )
+            .fetch_all(pool)
+            .await?
+        }
+    };
     // No graded attempt: nothing counts (the row's other columns are any attempt's).
     for r in rows.iter_mut().filter(|r| r.total.is_none()) {
         (r.number, r.job_id, r.version, r.graded_at) = (None, None, None, None);
@@ -573,55 +683,37 @@ pub async fn gradebook_tallies(
 /// query's bare columns from the row that gives its one `MIN` or `MAX`
 /// (sqlite.org/lang_select.html, "bare columns in an aggregate query").
 pub fn gradebook_sql(one_student: bool, policy: Policy) -> String {
-    let filter = if one_student {
-        "t.assignment_id = ?1 AND t.student_id = ?2"
-    } else {
-        "t.assignment_id = ?1"
-    };
-    let cols = "t.job_id, t.total, t.grade_version AS version, t.graded_at";
-    match policy {
+    match (policy, one_student) {
         // The highest total; on a tie the earlier attempt (the lowest number).
-        Policy::Best => format!(
-            "WITH b AS (SELECT t.student_id, COUNT(*) AS n, MAX(t.total) AS best
-                 FROM attempts t INDEXED BY attempts_gradebook WHERE {filter} GROUP BY t.student_id)
-             SELECT b.student_id, b.n AS attempts, MIN(t.number) AS number, {cols}
-             FROM b LEFT JOIN attempts t INDEXED BY attempts_gradebook
-               ON t.assignment_id = ?1 AND t.student_id = b.student_id AND t.total = b.best
-             GROUP BY b.student_id"
-        ),
+        (Policy::Best, false) => include_str!("sql/gradebook_best_all.sql"),
+        (Policy::Best, true) => include_str!("sql/gradebook_best_student.sql"),
         // The graded attempt with the highest number.
-        Policy::Last => format!(
-            "SELECT t.student_id, COUNT(*) AS attempts,
-                 MAX(CASE WHEN t.total IS NOT NULL THEN t.number END) AS number, {cols}
-             FROM attempts t INDEXED BY attempts_gradebook WHERE {filter} GROUP BY t.student_id"
-        ),
+        (Policy::Last, false) => include_str!("sql/gradebook_last_all.sql"),
+        (Policy::Last, true) => include_str!("sql/gradebook_last_student.sql"),
     }
+    .to_string()
 }
 
 /// The statement of `students`.
-pub const STUDENTS_SQL: &str =
-    "SELECT u.id, u.name FROM course_members m JOIN users u ON u.id = m.user_id
-    WHERE m.course_id = ? AND u.role = 'student' ORDER BY u.name";
+pub const STUDENTS_SQL: &str = include_str!("sql/students.sql");
 
 /// The students of a course (id, name), by name.
 pub async fn students(pool: &SqlitePool, course_id: i64) -> ApiResult<Vec<(i64, String)>> {
-    Ok(sqlx::query_as(STUDENTS_SQL)
-        .bind(course_id)
+    let rows = sqlx::query_file!("src/lab/grading/sql/students.sql", course_id)
         .fetch_all(pool)
-        .await?)
+        .await?;
+    Ok(rows.into_iter().map(|r| (r.id, r.name)).collect())
 }
 
 /// The statement of `courses_of`.
-pub const COURSES_OF_SQL: &str =
-    "SELECT c.id, c.instructor_id FROM course_members m JOIN courses c ON c.id = m.course_id
-    WHERE m.user_id = ? ORDER BY c.id";
+pub const COURSES_OF_SQL: &str = include_str!("sql/courses_of.sql");
 
 /// The courses a student is in (ids).
 pub async fn courses_of(pool: &SqlitePool, student_id: i64) -> ApiResult<Vec<(i64, i64)>> {
-    Ok(sqlx::query_as(COURSES_OF_SQL)
-        .bind(student_id)
+    let rows = sqlx::query_file!("src/lab/grading/sql/courses_of.sql", student_id)
         .fetch_all(pool)
-        .await?)
+        .await?;
+    Ok(rows.into_iter().map(|r| (r.id, r.instructor_id)).collect())
 }
 
 // The scale benchmark's semester (`cartpole-lab bench scale`): the template job's
