@@ -81,8 +81,8 @@ fn statements() -> Vec<(String, String)> {
         }
     }
     v.push(("attempt of a job".into(), g::attempt_of_job_sql()));
-    v.push(("current grades".into(), g::current_grades_sql(3)));
-    v.push(("grade history".into(), g::grade_history_sql(3)));
+    v.push(("current grades".into(), g::current_grades_sql()));
+    v.push(("grade history".into(), g::grade_history_sql()));
     v.push(("students of a course".into(), g::STUDENTS_SQL.into()));
     v.push(("courses of a student".into(), g::COURSES_OF_SQL.into()));
     v.push((

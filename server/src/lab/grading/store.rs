@@ -459,22 +459,6 @@ type GradeTuple = (
     String,
 );
 
-/// (attempt id, then a `GradeTuple`).
-type CurrentTuple = (
-    i64,
-    i64,
-    i64,
-    Option<f64>,
-    Option<String>,
-    Option<String>,
-    Option<String>,
-    Option<String>,
-    String,
-);
-
-/// (attempt id, grade id, version, total, error, graded_at).
-type HistoryTuple = (i64, i64, i64, Option<f64>, Option<String>, String);
-
 /// Every grade of an attempt, oldest first (the last is current).
 pub async fn grades(pool: &SqlitePool, attempt_id: i64) -> ApiResult<Vec<GradeRow>> {
     let rows = sqlx::query!(
@@ -500,18 +484,6 @@ pub async fn grades(pool: &SqlitePool, attempt_id: i64) -> ApiResult<Vec<GradeRo
         .collect()
 }
 
-/// The rows of `sql`, whose placeholders are `ids` in order (an `IN (?, ...)` list).
-async fn rows_for_ids<T>(pool: &SqlitePool, sql: &str, ids: &[i64]) -> Result<Vec<T>, sqlx::Error>
-where
-    T: for<'r> sqlx::FromRow<'r, sqlx::sqlite::SqliteRow> + Send + Unpin,
-{
-    let mut q = sqlx::query_as::<_, T>(sql);
-    for id in ids {
-        q = q.bind(*id);
-    }
-    q.fetch_all(pool).await
-}
-
 /// The current grade of each of these attempts (by attempt id), one query.
 pub async fn current_grades(
     pool: &SqlitePool,
@@ -521,12 +493,23 @@ pub async fn current_grades(
     if attempt_ids.is_empty() {
         return Ok(out);
     }
-    let rows: Vec<CurrentTuple> =
-        rows_for_ids(pool, &current_grades_sql(attempt_ids.len()), attempt_ids).await?;
-    for (t, id, version, total, m, s, error, note, graded_at) in rows {
+    let ids = serde_json::to_string(attempt_ids).map_err(ApiError::internal)?;
+    let rows = sqlx::query_file!("src/lab/grading/sql/current_grades.sql", ids)
+        .fetch_all(pool)
+        .await?;
+    for r in rows {
         out.insert(
-            t,
-            grade_row((id, version, total, m, s, error, note, graded_at))?,
+            r.attempt_id,
+            grade_row((
+                r.id,
+                r.version,
+                r.total,
+                r.metrics_json,
+                r.score_json,
+                r.error,
+                r.note,
+                r.graded_at,
+            ))?,
         );
     }
     Ok(out)
@@ -542,12 +525,17 @@ pub async fn grade_history(
     if attempt_ids.is_empty() {
         return Ok(out);
     }
-    let rows: Vec<HistoryTuple> =
-        rows_for_ids(pool, &grade_history_sql(attempt_ids.len()), attempt_ids).await?;
-    for (t, id, version, total, error, graded_at) in rows {
-        out.entry(t).or_default().push(serde_json::json!({
-            "id": id, "version": version, "total": total, "error": error, "graded_at": graded_at,
-        }));
+    let ids = serde_json::to_string(attempt_ids).map_err(ApiError::internal)?;
+    let rows = sqlx::query_file!("src/lab/grading/sql/grade_history.sql", ids)
+        .fetch_all(pool)
+        .await?;
+    for r in rows {
+        out.entry(r.attempt_id)
+            .or_default()
+            .push(serde_json::json!({
+                "id": r.id, "version": r.version, "total": r.total, "error": r.error,
+                "graded_at": r.graded_at,
+            }));
     }
     Ok(out)
 }
@@ -575,30 +563,14 @@ pub async fn attempt_of_job(
     .await?)
 }
 
-/// `?1, ?2, ..., ?n`.
-fn placeholders(n: usize) -> String {
-    (1..=n)
-        .map(|i| format!("?{i}"))
-        .collect::<Vec<_>>()
-        .join(", ")
+/// The statement of `current_grades` (?1 the attempts' ids, a JSON array).
+pub fn current_grades_sql() -> String {
+    include_str!("sql/current_grades.sql").to_string()
 }
 
-/// The statement of `current_grades` for `n` attempts.
-pub fn current_grades_sql(n: usize) -> String {
-    format!(
-        "SELECT t.id, g.id, g.version, g.total, g.metrics_json, g.score_json, g.error, g.note, g.graded_at
-         FROM attempts t JOIN grades g ON g.id = t.grade_id WHERE t.id IN ({})",
-        placeholders(n)
-    )
-}
-
-/// The statement of `grade_history` for `n` attempts.
-pub fn grade_history_sql(n: usize) -> String {
-    format!(
-        "SELECT attempt_id, id, version, total, error, graded_at FROM grades
-         WHERE attempt_id IN ({}) ORDER BY attempt_id, id",
-        placeholders(n)
-    )
+/// The statement of `grade_history` (?1 the attempts' ids, a JSON array).
+pub fn grade_history_sql() -> String {
+    include_str!("sql/grade_history.sql").to_string()
 }
 
 fn grade_row(t: GradeTuple) -> ApiResult<GradeRow> {
