@@ -93,15 +93,15 @@ fn statements() -> Vec<(String, String)> {
         "users, instructor".into(),
         server::lab::accounts::users::LIST_TEACHING_SQL.into(),
     ));
-    v.push(("courses".into(), server::lab::courses::LIST_SQL.into()));
+    v.push(("courses".into(), server::lab::courses::store::list_sql()));
     v.push((
         "course members".into(),
-        server::lab::courses::MEMBERS_SQL.into(),
+        server::lab::courses::store::members_sql(),
     ));
-    v.push(("teaches".into(), server::lab::courses::TEACHES_SQL.into()));
+    v.push(("teaches".into(), server::lab::courses::store::teaches_sql()));
     v.push((
         "job seen by an instructor".into(),
-        server::lab::courses::teaches_job_sql(),
+        server::lab::courses::store::teaches_job_sql(),
     ));
     v
 }

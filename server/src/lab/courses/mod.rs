@@ -1,7 +1,10 @@
 //! Courses: an instructor's group of students, enrolment one by one or from a CSV
 //! roster. A course decides who an instructor may see and who may book its slots.
 
-use crate::db;
+pub mod store;
+
+pub use store::{enrol, instructor_sees_job, is_member, members, teaches};
+
 use crate::lab::accounts::passwords::PasswordPool;
 use crate::lab::accounts::users::{
     insert_user, user_id_by_name, validate_name, validate_password, User,
@@ -26,20 +29,10 @@ pub struct UserRef {
 }
 
 pub async fn course_json(db: &SqlitePool, id: i64) -> ApiResult<Course> {
-    let row: Option<(i64, String, i64, String)> = sqlx::query_as(
-        "SELECT c.id, c.name, u.id, u.name FROM courses c JOIN users u ON u.id = c.instructor_id WHERE c.id = ?",
-    )
-    .bind(id)
-    .fetch_optional(db)
-    .await?;
-    let (id, name, iid, iname) = row.ok_or_else(|| ApiError::not_found("course"))?;
-    let members = sqlx::query_as(
-        "SELECT u.id, u.name, u.role, u.created_at FROM course_members m JOIN users u ON u.id = m.user_id
-         WHERE m.course_id = ? ORDER BY u.name",
-    )
-    .bind(id)
-    .fetch_all(db)
-    .await?;
+    let (id, name, iid, iname) = store::course_with_instructor(db, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("course"))?;
+    let members = store::all_members(db, id).await?;
     Ok(Course {
         id,
         name,
@@ -79,48 +72,13 @@ pub enum CourseAccess {
 /// What `user` may do with the course, in one query; 404 when they may not see
 /// it at all (or it does not exist).
 pub async fn access(db: &SqlitePool, user: &CurrentUser, course: i64) -> ApiResult<CourseAccess> {
-    let row: Option<(i64, bool)> = sqlx::query_as(
-        "SELECT c.instructor_id,
-            EXISTS (SELECT 1 FROM course_members m WHERE m.course_id = c.id AND m.user_id = ?2)
-         FROM courses c WHERE c.id = ?1",
-    )
-    .bind(course)
-    .bind(user.id)
-    .fetch_optional(db)
-    .await?;
-    match row {
+    match store::instructor_and_membership(db, course, user.id).await? {
         Some((instructor, _)) if user.is_admin() || instructor == user.id => {
             Ok(CourseAccess::Manage)
         }
         Some((_, true)) => Ok(CourseAccess::Member),
         _ => Err(ApiError::not_found("course")),
     }
-}
-
-/// SQL condition: the instructor bound at `param` (`?1`, `?2`, ...) may see job
-/// `j` of a student. The work belongs to a course: an attempt to its assignment's
-/// course; a practice run (no attempt) to the courses its owner had joined when it
-/// was made. An instructor sees only the work of the courses they teach, so
-/// enrolling a student shows them neither the student's attempts in other courses
-/// nor the runs made before the student joined.
-pub fn instructor_sees_job(param: &str) -> String {
-    format!(
-        "(EXISTS (SELECT 1 FROM attempts a JOIN assignments g ON g.id = a.assignment_id
-            JOIN courses c ON c.id = g.course_id
-            WHERE a.job_id = j.id AND c.instructor_id = {param})
-        OR (NOT EXISTS (SELECT 1 FROM attempts b WHERE b.job_id = j.id)
-            AND EXISTS (SELECT 1 FROM course_members m JOIN courses k ON k.id = m.course_id
-                WHERE m.user_id = j.owner_id AND k.instructor_id = {param}
-                  AND (m.enrolled_at IS NULL OR m.enrolled_at <= j.created_at))))"
-    )
-}
-
-/// Whether instructor ?1 may see job ?2 (`instructor_sees_job`).
-pub fn teaches_job_sql() -> String {
-    format!(
-        "SELECT {} FROM jobs j WHERE j.id = ?2",
-        instructor_sees_job("?1")
-    )
 }
 
 /// May `user` see job `job` owned by `owner` (read, recording, cancel, live)?
@@ -134,37 +92,9 @@ pub async fn may_see_job(
     Ok(match user.role {
         Role::Admin => true,
         _ if owner == user.id => true,
-        Role::Instructor => {
-            let seen: Option<bool> = sqlx::query_scalar(&teaches_job_sql())
-                .bind(user.id)
-                .bind(job)
-                .fetch_optional(db)
-                .await?;
-            seen.unwrap_or(false)
-        }
+        Role::Instructor => store::teaches_job(db, user.id, job).await?.unwrap_or(false),
         Role::Student => false,
     })
-}
-
-/// True if `instructor` teaches a course that `student` is in.
-pub async fn teaches(db: &SqlitePool, instructor: i64, student: i64) -> ApiResult<bool> {
-    let n: i64 = sqlx::query_scalar(TEACHES_SQL)
-        .bind(instructor)
-        .bind(student)
-        .fetch_one(db)
-        .await?;
-    Ok(n > 0)
-}
-
-pub async fn is_member(db: &SqlitePool, course: i64, user: i64) -> ApiResult<bool> {
-    let n: i64 = sqlx::query_scalar(
-        "SELECT COUNT(*) FROM course_members WHERE course_id = ? AND user_id = ?",
-    )
-    .bind(course)
-    .bind(user)
-    .fetch_one(db)
-    .await?;
-    Ok(n > 0)
 }
 
 /// Create a course taught by `instructor`; returns its id.
@@ -173,54 +103,18 @@ pub async fn create(db: &SqlitePool, instructor: i64, name: &str) -> ApiResult<i
     if name.is_empty() || name.len() > 200 {
         return Err(ApiError::validation("name", "must be 1 to 200 characters"));
     }
-    let id = sqlx::query("INSERT INTO courses (name, instructor_id, created_at) VALUES (?, ?, ?)")
-        .bind(name)
-        .bind(instructor)
-        .bind(db::now())
-        .execute(db)
-        .await?
-        .last_insert_rowid();
-    Ok(id)
+    store::insert(db, instructor, name).await
 }
 
 /// A course in a list: its members counted, not embedded (`GET /api/courses/{id}`
 /// and `GET /api/courses/{id}/members` list them).
-#[derive(Debug, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+#[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct CourseItem {
     pub id: i64,
     pub name: String,
-    #[sqlx(flatten)]
     pub instructor: UserRef,
     pub member_count: i64,
 }
-
-impl<'r> sqlx::FromRow<'r, sqlx::sqlite::SqliteRow> for UserRef {
-    fn from_row(row: &'r sqlx::sqlite::SqliteRow) -> Result<Self, sqlx::Error> {
-        use sqlx::Row;
-        Ok(Self {
-            id: row.try_get("instructor_id")?,
-            name: row.try_get("instructor_name")?,
-        })
-    }
-}
-
-/// A page of the courses a user sees (?1 user, ?2 admin, ?3 after, ?4 limit).
-pub const LIST_SQL: &str = "SELECT c.id, c.name, u.id AS instructor_id, u.name AS instructor_name,
-       (SELECT COUNT(*) FROM course_members n WHERE n.course_id = c.id) AS member_count
-    FROM courses c JOIN users u ON u.id = c.instructor_id
-    WHERE c.id > ?3 AND (?2 OR c.instructor_id = ?1
-       OR c.id IN (SELECT m.course_id FROM course_members m WHERE m.user_id = ?1))
-    ORDER BY c.id LIMIT ?4";
-
-/// A page of a course's members (?1 course, ?2 after, ?3 limit).
-pub const MEMBERS_SQL: &str = "SELECT u.id, u.name, u.role, u.created_at FROM course_members m
-    JOIN users u ON u.id = m.user_id
-    WHERE m.course_id = ?1 AND m.user_id > ?2 ORDER BY m.user_id LIMIT ?3";
-
-/// Whether ?1 teaches a course ?2 is in.
-pub const TEACHES_SQL: &str =
-    "SELECT COUNT(*) FROM course_members m JOIN courses c ON c.id = m.course_id
-    WHERE c.instructor_id = ?1 AND m.user_id = ?2";
 
 /// A page of the courses `user` sees (all for an admin, else those they teach or
 /// are in), by id: those after `after`, at most `limit`.
@@ -230,46 +124,14 @@ pub async fn list_visible(
     after: i64,
     limit: i64,
 ) -> ApiResult<Vec<CourseItem>> {
-    Ok(sqlx::query_as(LIST_SQL)
-        .bind(user.id)
-        .bind(user.is_admin())
-        .bind(after)
-        .bind(limit)
-        .fetch_all(db)
-        .await?)
-}
-
-/// A page of a course's members, by user id.
-pub async fn members(db: &SqlitePool, course: i64, after: i64, limit: i64) -> ApiResult<Vec<User>> {
-    Ok(sqlx::query_as(MEMBERS_SQL)
-        .bind(course)
-        .bind(after)
-        .bind(limit)
-        .fetch_all(db)
-        .await?)
+    store::list_visible(db, user.id, user.is_admin(), after, limit).await
 }
 
 /// A course's instructor and name, without its members; 404 if there is none.
 pub async fn course_head(db: &SqlitePool, id: i64) -> ApiResult<(i64, String)> {
-    let row: Option<(i64, String)> =
-        sqlx::query_as("SELECT instructor_id, name FROM courses WHERE id = ?")
-            .bind(id)
-            .fetch_optional(db)
-            .await?;
-    row.ok_or_else(|| ApiError::not_found("course"))
-}
-
-/// Enrol `user` in `course` (from now: `enrolled_at`); nothing if already in it.
-pub async fn enrol<'e>(db: impl sqlx::SqliteExecutor<'e>, course: i64, user: i64) -> ApiResult<()> {
-    sqlx::query(
-        "INSERT OR IGNORE INTO course_members (course_id, user_id, enrolled_at) VALUES (?, ?, ?)",
-    )
-    .bind(course)
-    .bind(user)
-    .bind(db::now())
-    .execute(db)
-    .await?;
-    Ok(())
+    store::course_head(db, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("course"))
 }
 
 /// Enrol the existing student called `name` (the request's field `user`).
