@@ -13,9 +13,9 @@
 use super::claims::SCOPE_SCORE;
 use super::platforms;
 use super::service_token::{self, ServiceError};
-use super::Service;
+use super::{store, Service};
 use crate::db;
-use crate::lab::error::{ApiError, ApiResult};
+use crate::lab::error::ApiResult;
 use crate::lab::grading::store as gdb;
 use serde::Serialize;
 use serde_json::json;
@@ -56,15 +56,7 @@ async fn counting(
 /// Queue the student's counting score on each LMS link of the assignment; true
 /// if any score changed.
 pub async fn queue(db: &SqlitePool, assignment: i64, student: i64) -> ApiResult<bool> {
-    let links: Vec<(i64, String)> = sqlx::query_as(
-        "SELECT l.id, l.lab_url FROM lti_links l
-         JOIN lti_users u ON u.platform_id = l.platform_id AND u.user_id = ?2
-         WHERE l.assignment_id = ?1 AND l.lineitem_url IS NOT NULL",
-    )
-    .bind(assignment)
-    .bind(student)
-    .fetch_all(db)
-    .await?;
+    let links = store::score_links(db, assignment, student).await?;
     if links.is_empty() {
         return Ok(false);
     }
@@ -81,46 +73,18 @@ pub async fn queue(db: &SqlitePool, assignment: i64, student: i64) -> ApiResult<
             a.spec.title,
             a.policy.as_str()
         );
-        let now = db::now();
-        let n = sqlx::query(
-            "INSERT INTO lti_scores (link_id, user_id, score_given, score_maximum, comment, timestamp, state, tries, next_try_at)
-             VALUES (?1, ?2, ?3, 100, ?4, ?5, 'pending', 0, ?5)
-             ON CONFLICT (link_id, user_id) DO UPDATE SET score_given = ?3, comment = ?4,
-               timestamp = ?5, state = 'pending', tries = 0, next_try_at = ?5, last_error = NULL
-             WHERE lti_scores.score_given != ?3 OR lti_scores.comment != ?4",
-        )
-        .bind(link)
-        .bind(student)
-        .bind(total)
-        .bind(comment)
-        .bind(now)
-        .execute(db)
-        .await?
-        .rows_affected();
-        changed |= n > 0;
+        changed |= store::queue_score(db, link, student, total, &comment).await?;
     }
     Ok(changed)
 }
 
 /// Queue the score of a graded attempt.
 pub async fn queue_attempt(db: &SqlitePool, attempt_id: i64) -> ApiResult<bool> {
-    let row: Option<(i64, i64)> =
-        sqlx::query_as("SELECT assignment_id, student_id FROM attempts WHERE id = ?")
-            .bind(attempt_id)
-            .fetch_optional(db)
-            .await?;
-    match row {
+    match store::attempt_of(db, attempt_id).await? {
         Some((a, s)) => queue(db, a, s).await,
         None => Ok(false),
     }
 }
-
-/// The linked (assignment, student) pairs: of one assignment, or all.
-const LINKED_SQL: &str = "SELECT DISTINCT l.assignment_id, u.user_id FROM lti_links l
-     JOIN lti_users u ON u.platform_id = l.platform_id
-     JOIN course_members m ON m.course_id = l.course_id AND m.user_id = u.user_id
-     WHERE l.assignment_id IS NOT NULL AND l.lineitem_url IS NOT NULL
-       AND (?1 IS NULL OR l.assignment_id = ?1)";
 
 /// Every linked student's score in one assignment recomputed and queued where it
 /// changed (its counting rule changed); how many changed.
@@ -129,10 +93,7 @@ pub async fn queue_assignment(db: &SqlitePool, assignment: i64) -> ApiResult<usi
 }
 
 async fn queue_pairs(db: &SqlitePool, assignment: Option<i64>) -> ApiResult<usize> {
-    let pairs: Vec<(i64, i64)> = sqlx::query_as(LINKED_SQL)
-        .bind(assignment)
-        .fetch_all(db)
-        .await?;
+    let pairs = store::linked_pairs(db, assignment).await?;
     let mut n = 0;
     for (a, s) in pairs {
         n += usize::from(queue(db, a, s).await?);
@@ -143,19 +104,6 @@ async fn queue_pairs(db: &SqlitePool, assignment: Option<i64>) -> ApiResult<usiz
 /// Every linked student's score recomputed and queued where it changed.
 pub async fn catch_up(db: &SqlitePool) -> ApiResult<usize> {
     queue_pairs(db, None).await
-}
-
-#[derive(sqlx::FromRow)]
-struct Due {
-    id: i64,
-    score_given: f64,
-    score_maximum: f64,
-    comment: String,
-    timestamp: String,
-    tries: i64,
-    lineitem_url: String,
-    platform_id: i64,
-    sub: String,
 }
 
 /// A line item URL that is not a URL.
@@ -172,7 +120,7 @@ pub fn scores_url(lineitem: &str) -> Result<String, BadLineItem> {
     Ok(u.into())
 }
 
-async fn send(lab: &Service, d: &Due) -> Result<(), ServiceError> {
+async fn send(lab: &Service, d: &store::Due) -> Result<(), ServiceError> {
     let platform = platforms::get(&lab.db, d.platform_id)
         .await
         .map_err(|e| ServiceError::transient(e.to_string()))?
@@ -211,57 +159,25 @@ async fn send(lab: &Service, d: &Due) -> Result<(), ServiceError> {
 
 /// Send the due scores; the time until the next one is due.
 pub async fn run_due(lab: &Service) -> ApiResult<Option<Duration>> {
-    let due: Vec<Due> = sqlx::query_as(
-        "SELECT s.id, s.score_given, s.score_maximum, s.comment, s.timestamp, s.tries,
-                l.lineitem_url, l.platform_id, u.sub
-         FROM lti_scores s JOIN lti_links l ON l.id = s.link_id
-         JOIN lti_users u ON u.user_id = s.user_id AND u.platform_id = l.platform_id
-         WHERE s.state = 'pending' AND s.next_try_at <= ? AND l.lineitem_url IS NOT NULL
-         ORDER BY s.next_try_at LIMIT ?",
-    )
-    .bind(db::now())
-    .bind(BATCH)
-    .fetch_all(&lab.db)
-    .await?;
+    let due = store::due_scores(&lab.db, &db::now(), BATCH).await?;
     for d in &due {
         let outcome = send(lab, d).await;
-        // Each update names the score's timestamp: a newer score queued while this
-        // one was in flight stays pending.
-        let q = match &outcome {
-            Ok(()) => sqlx::query(
-                "UPDATE lti_scores SET state = 'sent', sent_at = ?1, last_error = ?4, tries = tries + 1
-                 WHERE id = ?2 AND timestamp = ?3",
-            )
-            .bind(db::now()),
-            Err(e) if e.retry => {
-                let next = time::OffsetDateTime::now_utc()
-                    + time::Duration::try_from(backoff(d.tries + 1)).unwrap_or(time::Duration::MINUTE);
-                sqlx::query(
-                    "UPDATE lti_scores SET tries = tries + 1, next_try_at = ?1, last_error = ?4
-                     WHERE id = ?2 AND timestamp = ?3",
-                )
-                .bind(db::fmt_time(next))
-            }
-            Err(_) => sqlx::query(
-                "UPDATE lti_scores SET state = 'failed', tries = tries + 1, next_try_at = ?1, last_error = ?4
-                 WHERE id = ?2 AND timestamp = ?3",
-            )
-            .bind(db::now()),
-        };
-        let err = outcome.as_ref().err().map(|e| e.reason.clone());
-        if let Some(e) = &err {
+        let err = outcome.as_ref().err().map(|e| e.reason.as_str());
+        if let Some(e) = err {
             tracing::warn!("LTI score {}: {e}", d.id);
         }
-        q.bind(d.id)
-            .bind(&d.timestamp)
-            .bind(err)
-            .execute(&lab.db)
-            .await?;
+        match &outcome {
+            Ok(()) => store::score_sent(&lab.db, d.id, &d.timestamp, err).await?,
+            Err(e) if e.retry => {
+                let next = time::OffsetDateTime::now_utc()
+                    + time::Duration::try_from(backoff(d.tries + 1))
+                        .unwrap_or(time::Duration::MINUTE);
+                store::score_retry(&lab.db, d.id, &d.timestamp, err, &db::fmt_time(next)).await?
+            }
+            Err(_) => store::score_failed(&lab.db, d.id, &d.timestamp, err).await?,
+        }
     }
-    let next: Option<String> =
-        sqlx::query_scalar("SELECT MIN(next_try_at) FROM lti_scores WHERE state = 'pending'")
-            .fetch_one(&lab.db)
-            .await?;
+    let next = store::next_due(&lab.db).await?;
     Ok(next.and_then(|t| db::parse_time(&t)).map(|t| {
         let left = t - time::OffsetDateTime::now_utc();
         Duration::try_from(left).unwrap_or(Duration::ZERO)
@@ -311,7 +227,7 @@ pub fn spawn_worker(lab: Service) {
 }
 
 /// A score's passback as the gradebook shows it.
-#[derive(Debug, Clone, Serialize, sqlx::FromRow)]
+#[derive(Debug, Clone, Serialize)]
 pub struct Passback {
     #[serde(skip)]
     pub user_id: i64,
@@ -327,16 +243,7 @@ pub struct Passback {
 
 /// The passback state of each student's score in an assignment (by student id).
 pub async fn states(db: &SqlitePool, assignment: i64) -> ApiResult<HashMap<i64, Passback>> {
-    let rows: Vec<Passback> = sqlx::query_as(
-        "SELECT s.user_id, s.state, s.score_given AS score, s.tries, s.last_error,
-                CASE WHEN s.state = 'pending' THEN s.next_try_at END AS next_try_at, s.sent_at
-         FROM lti_scores s JOIN lti_links l ON l.id = s.link_id WHERE l.assignment_id = ?
-         ORDER BY s.timestamp",
-    )
-    .bind(assignment)
-    .fetch_all(db)
-    .await
-    .map_err(ApiError::from)?;
+    let rows = store::passbacks(db, assignment).await?;
     Ok(rows.into_iter().map(|p| (p.user_id, p)).collect())
 }
 

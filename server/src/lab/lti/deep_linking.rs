@@ -9,7 +9,7 @@
 
 use super::html::{autopost, esc, page};
 use super::launch::Verified;
-use super::{keys, random_token, refused, unix_now};
+use super::{keys, random_token, refused, store, unix_now};
 use crate::db;
 use crate::lab::accounts::credentials::sha256_hex;
 use crate::lab::error::{ApiError, ApiResult};
@@ -38,24 +38,17 @@ pub async fn begin(
         .as_ref()
         .map(Value::to_string)
         .filter(|d| d.len() <= 4096);
-    sqlx::query("DELETE FROM lti_deep_links WHERE expires_at < ?")
-        .bind(db::now())
-        .execute(db)
-        .await?;
-    sqlx::query(
-        "INSERT INTO lti_deep_links (ticket_sha256, platform_id, deployment_id, course_id, return_url, data, lab_url, expires_at)
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-    )
-    .bind(sha256_hex(&ticket))
-    .bind(v.platform.id)
-    .bind(&v.deployment_id)
-    .bind(course_id)
-    .bind(&dl.deep_link_return_url)
-    .bind(data)
-    .bind(lab_url)
-    .bind(db::fmt_time(time::OffsetDateTime::now_utc() + TICKET_LIFE))
-    .execute(db)
-    .await?;
+    store::forget_expired_deep_links(db).await?;
+    let kept = store::DeepLink {
+        platform_id: v.platform.id,
+        deployment_id: v.deployment_id.clone(),
+        course_id,
+        return_url: dl.deep_link_return_url.clone(),
+        data,
+        lab_url: lab_url.to_string(),
+        expires_at: db::fmt_time(time::OffsetDateTime::now_utc() + TICKET_LIFE),
+    };
+    store::insert_deep_link(db, &sha256_hex(&ticket), &kept).await?;
     Ok(ticket)
 }
 
@@ -120,28 +113,10 @@ async fn item(db: &SqlitePool, course_id: i64, pick: &str, lab_url: &str) -> Api
     }))
 }
 
-/// A deep-linking request kept for its answer.
-#[derive(sqlx::FromRow)]
-struct Pending {
-    platform_id: i64,
-    deployment_id: String,
-    course_id: i64,
-    return_url: String,
-    data: Option<String>,
-    lab_url: String,
-    expires_at: String,
-}
-
 /// Answer the platform: the page that posts the signed response (the ticket used up).
 pub async fn respond(db: &SqlitePool, ticket: &str, pick: &str) -> ApiResult<String> {
-    let row: Option<Pending> = sqlx::query_as(
-        "DELETE FROM lti_deep_links WHERE ticket_sha256 = ?
-         RETURNING platform_id, deployment_id, course_id, return_url, data, lab_url, expires_at",
-    )
-    .bind(sha256_hex(ticket))
-    .fetch_optional(db)
-    .await?;
-    let Some(Pending {
+    let row = store::take_deep_link(db, &sha256_hex(ticket)).await?;
+    let Some(store::DeepLink {
         platform_id: pid,
         deployment_id: deployment,
         course_id: course,

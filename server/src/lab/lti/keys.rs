@@ -5,6 +5,7 @@
 //! every [`ROTATE_AFTER`] automatically) adds a key and retires the others, so an
 //! LMS that cached the old key set still verifies what the old key signed.
 
+use super::store;
 use crate::db;
 use crate::lab::error::{ApiError, ApiResult};
 use base64::Engine;
@@ -46,28 +47,17 @@ async fn insert_new(db: &SqlitePool) -> ApiResult<String> {
     let (kid, pem, jwk) = tokio::task::spawn_blocking(generate)
         .await
         .map_err(ApiError::internal)??;
-    sqlx::query(
-        "INSERT INTO lti_keys (kid, private_pem, public_jwk, created_at) VALUES (?, ?, ?, ?)",
-    )
-    .bind(&kid)
-    .bind(pem)
-    .bind(jwk.to_string())
-    .bind(db::now())
-    .execute(db)
-    .await?;
+    store::insert_key(db, &kid, &pem, &jwk.to_string()).await?;
     Ok(kid)
 }
 
 /// The signing key (kid, PEM), made on first use.
 async fn current(db: &SqlitePool) -> ApiResult<(String, String, String)> {
-    const Q: &str = "SELECT kid, private_pem, created_at FROM lti_keys WHERE retired_at IS NULL
-         ORDER BY created_at DESC, kid LIMIT 1";
-    if let Some(row) = sqlx::query_as(Q).fetch_optional(db).await? {
+    if let Some(row) = store::signing_key(db).await? {
         return Ok(row);
     }
     insert_new(db).await?;
-    sqlx::query_as(Q)
-        .fetch_optional(db)
+    store::signing_key(db)
         .await?
         .ok_or_else(|| ApiError::internal("the new tool key vanished"))
 }
@@ -85,13 +75,7 @@ pub async fn sign(db: &SqlitePool, claims: &Value) -> ApiResult<String> {
 pub async fn jwks(db: &SqlitePool) -> ApiResult<Value> {
     current(db).await?;
     let since = db::fmt_time(time::OffsetDateTime::now_utc() - GRACE);
-    let rows: Vec<String> = sqlx::query_scalar(
-        "SELECT public_jwk FROM lti_keys WHERE retired_at IS NULL OR retired_at > ?
-         ORDER BY created_at DESC LIMIT 20",
-    )
-    .bind(since)
-    .fetch_all(db)
-    .await?;
+    let rows = store::published_keys(db, &since).await?;
     let keys: Vec<Value> = rows
         .iter()
         .map(|s| serde_json::from_str(s).map_err(ApiError::internal))
@@ -102,11 +86,7 @@ pub async fn jwks(db: &SqlitePool) -> ApiResult<Value> {
 /// Add a signing key and retire the others; returns the new kid.
 pub async fn rotate(db: &SqlitePool) -> ApiResult<String> {
     let kid = insert_new(db).await?;
-    sqlx::query("UPDATE lti_keys SET retired_at = ? WHERE retired_at IS NULL AND kid != ?")
-        .bind(db::now())
-        .bind(&kid)
-        .execute(db)
-        .await?;
+    store::retire_keys_but(db, &kid).await?;
     Ok(kid)
 }
 

@@ -8,7 +8,7 @@
 
 use super::claims::{self, IdToken};
 use super::platforms::{self, Platform};
-use super::{check_url, random_token, refused, roles, Lti};
+use super::{check_url, random_token, refused, roles, store, Lti};
 use crate::db;
 use crate::lab::accounts::Role;
 use crate::lab::error::ApiResult;
@@ -67,13 +67,8 @@ pub async fn begin_login(
     let (state, nonce) = (random_token(), random_token());
     // Logins older than their life are of no use: forget them as new ones come.
     let stale = db::fmt_time(time::OffsetDateTime::now_utc() - STATE_LIFE * 6);
-    sqlx::query("DELETE FROM lti_states WHERE created_at < ?")
-        .bind(stale)
-        .execute(db)
-        .await?;
-    let open: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM lti_states")
-        .fetch_one(db)
-        .await?;
+    store::forget_states(db, &stale).await?;
+    let open = store::count_states(db).await?;
     if open >= MAX_OPEN_LOGINS {
         return Err(crate::lab::error::ApiError::new(
             ::http::StatusCode::SERVICE_UNAVAILABLE,
@@ -81,15 +76,7 @@ pub async fn begin_login(
             "too many logins in progress: try again in a few minutes",
         ));
     }
-    sqlx::query(
-        "INSERT INTO lti_states (state, nonce, platform_id, created_at) VALUES (?, ?, ?, ?)",
-    )
-    .bind(&state)
-    .bind(&nonce)
-    .bind(platform.id)
-    .bind(db::now())
-    .execute(db)
-    .await?;
+    store::insert_state(db, &state, &nonce, platform.id).await?;
     let mut url = url::Url::parse(&platform.auth_url)
         .map_err(|e| crate::lab::error::ApiError::internal(format!("stored auth_url: {e}")))?;
     {
@@ -131,13 +118,7 @@ pub struct Verified {
 
 /// Take the state: known, not expired, not used before. Marks it used.
 async fn take_state(db: &SqlitePool, state: &str) -> ApiResult<(String, i64)> {
-    let row: Option<(String, i64, String, Option<String>)> = sqlx::query_as(
-        "SELECT nonce, platform_id, created_at, used_at FROM lti_states WHERE state = ?",
-    )
-    .bind(state)
-    .fetch_optional(db)
-    .await?;
-    let Some((nonce, platform, created, used)) = row else {
+    let Some((nonce, platform, created, used)) = store::state(db, state).await? else {
         return Err(refused("state", "the launch's state is not one the lab issued (or it expired): open the link again from the LMS"));
     };
     if used.is_some() {
@@ -153,14 +134,7 @@ async fn take_state(db: &SqlitePool, state: &str) -> ApiResult<(String, i64)> {
             "the login took longer than 10 minutes: open the link again from the LMS",
         ));
     }
-    let taken =
-        sqlx::query("UPDATE lti_states SET used_at = ? WHERE state = ? AND used_at IS NULL")
-            .bind(db::now())
-            .bind(state)
-            .execute(db)
-            .await?
-            .rows_affected();
-    if taken == 0 {
+    if !store::use_state(db, state).await? {
         return Err(refused(
             "nonce",
             "this launch was already used: a replayed id_token (its nonce is single-use)",

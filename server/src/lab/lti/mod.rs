@@ -19,6 +19,7 @@ pub mod platforms;
 pub mod provision;
 pub mod roles;
 pub mod service_token;
+pub mod store;
 
 use crate::lab::error::ApiError;
 use ::http::StatusCode;

@@ -10,8 +10,8 @@ use super::platforms;
 use super::provision::account;
 use super::roles::lab_role;
 use super::service_token::{self, ServiceError};
-use super::Service;
 use super::{read_json, Lti};
+use super::{store, Service};
 use crate::db;
 use crate::lab::accounts::Role;
 use crate::lab::error::{ApiError, ApiResult};
@@ -129,12 +129,7 @@ fn display(m: &Value) -> Option<String> {
 
 /// Read the LMS roster of `course_id` and apply it.
 pub async fn sync_course(lab: &Service, course_id: i64) -> ApiResult<SyncReport> {
-    let row: Option<(i64, Option<String>)> =
-        sqlx::query_as("SELECT platform_id, memberships_url FROM lti_contexts WHERE course_id = ?")
-            .bind(course_id)
-            .fetch_optional(&lab.db)
-            .await?;
-    let Some((pid, url)) = row else {
+    let Some((pid, url)) = store::context_of_course(&lab.db, course_id).await? else {
         return Err(ApiError::validation(
             "course",
             "this course is not linked to an LMS course",
@@ -188,16 +183,7 @@ async fn apply(
         };
         let active = m["status"].as_str().is_none_or(|s| s == "Active");
         if !active {
-            let n = sqlx::query(
-                "DELETE FROM course_members WHERE course_id = ? AND user_id =
-                   (SELECT user_id FROM lti_users WHERE platform_id = ? AND sub = ?)",
-            )
-            .bind(course_id)
-            .bind(p.id)
-            .bind(sub)
-            .execute(&mut *tx)
-            .await?
-            .rows_affected();
+            let n = store::unenrol(&mut *tx, course_id, p.id, sub).await?;
             r.removed += n as usize;
             continue;
         }
@@ -205,22 +191,10 @@ async fn apply(
             account(&mut tx, p.id, &p.issuer, sub, display(m).as_deref(), role).await?;
         r.created += usize::from(created);
         if role == Role::Student {
-            let n = sqlx::query(
-                "INSERT OR IGNORE INTO course_members (course_id, user_id) VALUES (?, ?)",
-            )
-            .bind(course_id)
-            .bind(uid)
-            .execute(&mut *tx)
-            .await?
-            .rows_affected();
-            r.enrolled += n as usize;
+            r.enrolled += usize::from(store::enrol(&mut *tx, course_id, uid).await?);
         }
     }
-    sqlx::query("UPDATE lti_contexts SET synced_at = ? WHERE course_id = ?")
-        .bind(db::now())
-        .bind(course_id)
-        .execute(&mut *tx)
-        .await?;
+    store::mark_synced(&mut *tx, course_id).await?;
     tx.commit().await?;
     Ok(r)
 }
@@ -233,13 +207,7 @@ pub fn spawn_schedule(lab: Service) {
                 time::OffsetDateTime::now_utc()
                     - time::Duration::try_from(EVERY).unwrap_or(time::Duration::HOUR),
             );
-            let due: Result<Vec<i64>, sqlx::Error> = sqlx::query_scalar(
-                "SELECT course_id FROM lti_contexts WHERE memberships_url IS NOT NULL
-                 AND (synced_at IS NULL OR synced_at < ?) LIMIT 100",
-            )
-            .bind(before)
-            .fetch_all(&lab.db)
-            .await;
+            let due = store::unsynced_courses(&lab.db, &before).await;
             for c in due.unwrap_or_default() {
                 match sync_course(&lab, c).await {
                     Ok(r) => tracing::info!(

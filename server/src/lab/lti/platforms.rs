@@ -2,8 +2,7 @@
 //! client id it gave the lab, its deployment ids and its three URLs (the CLI's
 //! `lti add-platform`, or `POST /api/lti/platforms`).
 
-use super::check_url;
-use crate::db;
+use super::{check_url, store};
 use crate::lab::error::{ApiError, ApiResult};
 use serde::{Deserialize, Serialize};
 use sqlx::SqlitePool;
@@ -30,7 +29,7 @@ pub struct NewPlatform {
 }
 
 /// A registered platform.
-#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct Platform {
     pub id: i64,
     pub issuer: String,
@@ -39,7 +38,6 @@ pub struct Platform {
     pub token_url: String,
     pub jwks_url: String,
     pub created_at: String,
-    #[sqlx(skip)]
     pub deployment_ids: Vec<String>,
 }
 
@@ -76,28 +74,9 @@ fn check(p: &NewPlatform) -> ApiResult<()> {
 pub async fn add(db: &SqlitePool, p: &NewPlatform) -> ApiResult<Platform> {
     check(p)?;
     let mut tx = db.begin().await?;
-    let id: i64 = sqlx::query_scalar(
-        "INSERT INTO lti_platforms (issuer, client_id, auth_url, token_url, jwks_url, created_at)
-         VALUES (?1, ?2, ?3, ?4, ?5, ?6)
-         ON CONFLICT (issuer, client_id) DO UPDATE SET auth_url = ?3, token_url = ?4, jwks_url = ?5
-         RETURNING id",
-    )
-    .bind(&p.issuer)
-    .bind(&p.client_id)
-    .bind(&p.auth_url)
-    .bind(&p.token_url)
-    .bind(&p.jwks_url)
-    .bind(db::now())
-    .fetch_one(&mut *tx)
-    .await?;
+    let id = store::upsert_platform(&mut *tx, p).await?;
     for d in &p.deployment_ids {
-        sqlx::query(
-            "INSERT OR IGNORE INTO lti_deployments (platform_id, deployment_id) VALUES (?, ?)",
-        )
-        .bind(id)
-        .bind(d)
-        .execute(&mut *tx)
-        .await?;
+        store::add_deployment(&mut *tx, id, d).await?;
     }
     tx.commit().await?;
     get(db, id)
@@ -105,25 +84,13 @@ pub async fn add(db: &SqlitePool, p: &NewPlatform) -> ApiResult<Platform> {
         .ok_or_else(|| ApiError::internal("the platform just added vanished"))
 }
 
-const COLUMNS: &str = "id, issuer, client_id, auth_url, token_url, jwks_url, created_at";
-
 async fn with_deployments(db: &SqlitePool, mut p: Platform) -> ApiResult<Platform> {
-    p.deployment_ids = sqlx::query_scalar(
-        "SELECT deployment_id FROM lti_deployments WHERE platform_id = ? ORDER BY deployment_id",
-    )
-    .bind(p.id)
-    .fetch_all(db)
-    .await?;
+    p.deployment_ids = store::deployments(db, p.id).await?;
     Ok(p)
 }
 
 pub async fn get(db: &SqlitePool, id: i64) -> ApiResult<Option<Platform>> {
-    let p: Option<Platform> =
-        sqlx::query_as(&format!("SELECT {COLUMNS} FROM lti_platforms WHERE id = ?"))
-            .bind(id)
-            .fetch_optional(db)
-            .await?;
-    match p {
+    match store::platform(db, id).await? {
         Some(p) => Ok(Some(with_deployments(db, p).await?)),
         None => Ok(None),
     }
@@ -131,11 +98,7 @@ pub async fn get(db: &SqlitePool, id: i64) -> ApiResult<Option<Platform>> {
 
 /// Every registered platform (an admin's list: a handful).
 pub async fn list(db: &SqlitePool) -> ApiResult<Vec<Platform>> {
-    let ps: Vec<Platform> = sqlx::query_as(&format!(
-        "SELECT {COLUMNS} FROM lti_platforms ORDER BY id LIMIT 1000"
-    ))
-    .fetch_all(db)
-    .await?;
+    let ps = store::platforms(db).await?;
     let mut out = Vec::with_capacity(ps.len());
     for p in ps {
         out.push(with_deployments(db, p).await?);
@@ -146,13 +109,7 @@ pub async fn list(db: &SqlitePool) -> ApiResult<Vec<Platform>> {
 /// The platform a login initiation names: by issuer, and by client id when given
 /// (required when one issuer registered the lab twice).
 pub async fn find(db: &SqlitePool, issuer: &str, client_id: Option<&str>) -> ApiResult<Platform> {
-    let rows: Vec<Platform> = sqlx::query_as(&format!(
-        "SELECT {COLUMNS} FROM lti_platforms WHERE issuer = ?1 AND (?2 IS NULL OR client_id = ?2) LIMIT 2"
-    ))
-    .bind(issuer)
-    .bind(client_id)
-    .fetch_all(db)
-    .await?;
+    let rows = store::platforms_of_issuer(db, issuer, client_id).await?;
     match rows.len() {
         0 => Err(super::refused(
             if client_id.is_some() {
@@ -176,12 +133,5 @@ pub async fn find(db: &SqlitePool, issuer: &str, client_id: Option<&str>) -> Api
 }
 
 pub async fn has_deployment(db: &SqlitePool, platform: i64, deployment: &str) -> ApiResult<bool> {
-    let n: i64 = sqlx::query_scalar(
-        "SELECT COUNT(*) FROM lti_deployments WHERE platform_id = ? AND deployment_id = ?",
-    )
-    .bind(platform)
-    .bind(deployment)
-    .fetch_one(db)
-    .await?;
-    Ok(n > 0)
+    store::has_deployment(db, platform, deployment).await
 }

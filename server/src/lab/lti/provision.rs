@@ -6,10 +6,11 @@
 //! iframe exchanges for a session (docs/lti.md, "Inside the LMS's iframe").
 
 use super::launch::Verified;
-use super::{random_token, refused};
+use super::{random_token, refused, store};
 use crate::db;
 use crate::lab::accounts::credentials::sha256_hex;
 use crate::lab::accounts::Role;
+use crate::lab::courses;
 use crate::lab::error::{ApiError, ApiResult};
 use sqlx::{Sqlite, SqlitePool, Transaction};
 
@@ -79,50 +80,22 @@ pub async fn account(
     display: Option<&str>,
     role: Role,
 ) -> ApiResult<(i64, bool)> {
-    let found: Option<(i64, String)> = sqlx::query_as(
-        "SELECT u.id, u.role FROM lti_users l JOIN users u ON u.id = l.user_id
-         WHERE l.platform_id = ? AND l.sub = ?",
-    )
-    .bind(platform)
-    .bind(sub)
-    .fetch_optional(&mut **tx)
-    .await?;
-    if let Some((id, have)) = found {
+    if let Some((id, have)) = store::account_of(&mut **tx, platform, sub).await? {
         if role == Role::Instructor && have == Role::Student.as_str() {
-            sqlx::query("UPDATE users SET role = 'instructor' WHERE id = ?")
-                .bind(id)
-                .execute(&mut **tx)
-                .await?;
+            store::make_instructor(&mut **tx, id).await?;
         }
         return Ok((id, false));
     }
     let mut id = None;
     for long in [false, true] {
-        let r = sqlx::query(
-            "INSERT INTO users (name, role, password_hash, created_at) VALUES (?, ?, ?, ?)",
-        )
-        .bind(user_name(issuer, sub, display, long))
-        .bind(role.as_str())
-        .bind(NO_PASSWORD)
-        .bind(db::now())
-        .execute(&mut **tx)
-        .await;
-        match r {
-            Ok(r) => {
-                id = Some(r.last_insert_rowid());
-                break;
-            }
-            Err(sqlx::Error::Database(e)) if e.is_unique_violation() => continue,
-            Err(e) => return Err(e.into()),
+        let name = user_name(issuer, sub, display, long);
+        id = store::insert_account(&mut **tx, &name, role.as_str(), NO_PASSWORD).await?;
+        if id.is_some() {
+            break;
         }
     }
     let id = id.ok_or_else(|| ApiError::internal("no free user name for an LMS user"))?;
-    sqlx::query("INSERT INTO lti_users (platform_id, sub, user_id) VALUES (?, ?, ?)")
-        .bind(platform)
-        .bind(sub)
-        .bind(id)
-        .execute(&mut **tx)
-        .await?;
+    store::insert_lti_user(&mut **tx, platform, sub, id).await?;
     Ok((id, true))
 }
 
@@ -132,13 +105,7 @@ pub async fn mapped_course(
     platform: i64,
     context: &str,
 ) -> ApiResult<Option<i64>> {
-    Ok(sqlx::query_scalar(
-        "SELECT course_id FROM lti_contexts WHERE platform_id = ? AND context_id = ?",
-    )
-    .bind(platform)
-    .bind(context)
-    .fetch_optional(db)
-    .await?)
+    store::mapped_course(db, platform, context).await
 }
 
 /// What the launch opens, checked against the course (before anything is written).
@@ -155,12 +122,7 @@ async fn opens(db: &SqlitePool, v: &Verified, course: Option<i64>) -> ApiResult<
             format!("`{a}` is not an assignment id"),
         )
     })?;
-    let in_course: Option<i64> =
-        sqlx::query_scalar("SELECT course_id FROM assignments WHERE id = ?")
-            .bind(id)
-            .fetch_optional(db)
-            .await?;
-    match (in_course, course) {
+    match (store::assignment_course(db, id).await?, course) {
         (Some(c), Some(mine)) if c == mine => Ok(Opens::Assignment(id)),
         _ => Err(refused(
             "custom.assignment_id",
@@ -203,13 +165,7 @@ pub async fn apply(db: &SqlitePool, v: &Verified, lab_url: &str) -> ApiResult<La
         .map(|n| n.context_memberships_url.clone());
     let course_id = match course {
         Some(c) => {
-            sqlx::query(
-                "UPDATE lti_contexts SET memberships_url = COALESCE(?, memberships_url) WHERE course_id = ?",
-            )
-            .bind(&memberships)
-            .bind(c)
-            .execute(&mut *tx)
-            .await?;
+            store::update_memberships_url(&mut *tx, c, memberships.as_deref()).await?;
             c
         }
         None => {
@@ -228,35 +184,21 @@ pub async fn apply(db: &SqlitePool, v: &Verified, lab_url: &str) -> ApiResult<La
             } else {
                 name
             };
-            let c = sqlx::query(
-                "INSERT INTO courses (name, instructor_id, created_at) VALUES (?, ?, ?)",
+            let c = courses::store::insert(&mut *tx, user_id, name.trim()).await?;
+            store::insert_context(
+                &mut *tx,
+                pid,
+                &ctx.id,
+                c,
+                &v.deployment_id,
+                memberships.as_deref(),
             )
-            .bind(name.trim())
-            .bind(user_id)
-            .bind(db::now())
-            .execute(&mut *tx)
-            .await?
-            .last_insert_rowid();
-            sqlx::query(
-                "INSERT INTO lti_contexts (platform_id, context_id, course_id, deployment_id, memberships_url)
-                 VALUES (?, ?, ?, ?, ?)",
-            )
-            .bind(pid)
-            .bind(&ctx.id)
-            .bind(c)
-            .bind(&v.deployment_id)
-            .bind(&memberships)
-            .execute(&mut *tx)
             .await?;
             c
         }
     };
     if v.role == Role::Student {
-        sqlx::query("INSERT OR IGNORE INTO course_members (course_id, user_id) VALUES (?, ?)")
-            .bind(course_id)
-            .bind(user_id)
-            .execute(&mut *tx)
-            .await?;
+        store::enrol(&mut *tx, course_id, user_id).await?;
     }
     if let Some(link) = &v.token.resource_link {
         let assignment = match opens {
@@ -264,19 +206,15 @@ pub async fn apply(db: &SqlitePool, v: &Verified, lab_url: &str) -> ApiResult<La
             _ => None,
         };
         let lineitem = v.token.ags.as_ref().and_then(|a| a.lineitem.clone());
-        sqlx::query(
-            "INSERT INTO lti_links (platform_id, resource_link_id, course_id, assignment_id, lineitem_url, lab_url)
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6)
-             ON CONFLICT (platform_id, resource_link_id) DO UPDATE SET
-               course_id = ?3, assignment_id = ?4, lineitem_url = COALESCE(?5, lineitem_url), lab_url = ?6",
+        store::upsert_link(
+            &mut *tx,
+            pid,
+            &link.id,
+            course_id,
+            assignment,
+            lineitem.as_deref(),
+            lab_url,
         )
-        .bind(pid)
-        .bind(&link.id)
-        .bind(course_id)
-        .bind(assignment)
-        .bind(lineitem)
-        .bind(lab_url)
-        .execute(&mut *tx)
         .await?;
     }
     tx.commit().await?;
@@ -296,28 +234,14 @@ pub async fn apply(db: &SqlitePool, v: &Verified, lab_url: &str) -> ApiResult<La
 pub async fn issue_code(db: &SqlitePool, user_id: i64) -> ApiResult<String> {
     let code = random_token();
     let expires = db::fmt_time(time::OffsetDateTime::now_utc() + CODE_LIFE);
-    sqlx::query("DELETE FROM lti_launch_codes WHERE expires_at < ?")
-        .bind(db::now())
-        .execute(db)
-        .await?;
-    sqlx::query("INSERT INTO lti_launch_codes (code_sha256, user_id, expires_at) VALUES (?, ?, ?)")
-        .bind(sha256_hex(&code))
-        .bind(user_id)
-        .bind(expires)
-        .execute(db)
-        .await?;
+    store::forget_expired_codes(db).await?;
+    store::insert_code(db, &sha256_hex(&code), user_id, &expires).await?;
     Ok(code)
 }
 
 /// Use a launch code: the user it was issued to, if it is good (once only).
 pub async fn redeem_code(db: &SqlitePool, code: &str) -> ApiResult<i64> {
-    let row: Option<(i64, String)> = sqlx::query_as(
-        "DELETE FROM lti_launch_codes WHERE code_sha256 = ? RETURNING user_id, expires_at",
-    )
-    .bind(sha256_hex(code))
-    .fetch_optional(db)
-    .await?;
-    match row {
+    match store::take_code(db, &sha256_hex(code)).await? {
         Some((uid, exp)) if exp > db::now() => Ok(uid),
         Some(_) => Err(ApiError::unauthorized(
             "the launch code expired: open the link in the LMS again",
