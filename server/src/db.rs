@@ -37,6 +37,17 @@ pub async fn analyze(pool: &SqlitePool) -> Result<(), sqlx::Error> {
     Ok(())
 }
 
+/// Begin a transaction that will write. `BEGIN IMMEDIATE` takes the write lock
+/// at once, so a concurrent writer waits on the busy timeout. A deferred `BEGIN`
+/// that reads and then writes fails instead with `SQLITE_BUSY_SNAPSHOT` (517) when
+/// another connection commits between its read and its write, and the busy
+/// timeout cannot help (https://www.sqlite.org/wal.html#busy, "isolation").
+pub async fn begin_write(
+    pool: &SqlitePool,
+) -> Result<sqlx::Transaction<'static, sqlx::Sqlite>, sqlx::Error> {
+    pool.begin_with("BEGIN IMMEDIATE").await
+}
+
 /// Time as stored: RFC 3339 UTC with milliseconds, fixed width, so text order is
 /// time order (`2026-12-12T09:30:00.000Z`).
 pub fn fmt_time(t: OffsetDateTime) -> String {
@@ -66,6 +77,49 @@ pub fn parse_time(s: &str) -> Option<OffsetDateTime> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A write transaction holds the write lock from its start: another writer
+    /// (here one that does not wait) is refused until it commits, so no commit can
+    /// fall between the transaction's reads and its writes.
+    #[tokio::test]
+    async fn a_write_transaction_locks_from_its_start() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("lab.db");
+        let pool = open(&path).await.unwrap();
+        let impatient = SqlitePoolOptions::new()
+            .max_connections(1)
+            .connect_with(
+                SqliteConnectOptions::from_str(&format!("sqlite://{}", path.display()))
+                    .unwrap()
+                    .busy_timeout(Duration::ZERO),
+            )
+            .await
+            .unwrap();
+        sqlx::query("CREATE TABLE t (x INTEGER)")
+            .execute(&pool)
+            .await
+            .unwrap();
+
+        let mut tx = begin_write(&pool).await.unwrap();
+        let n: i64 = sqlx::query_scalar("SELECT count(*) FROM t")
+            .fetch_one(&mut *tx)
+            .await
+            .unwrap();
+        let other = sqlx::query("INSERT INTO t VALUES (1)")
+            .execute(&impatient)
+            .await;
+        assert!(other.is_err(), "another writer got in mid-transaction");
+        sqlx::query("INSERT INTO t VALUES (?)")
+            .bind(n)
+            .execute(&mut *tx)
+            .await
+            .unwrap();
+        tx.commit().await.unwrap();
+        sqlx::query("INSERT INTO t VALUES (2)")
+            .execute(&impatient)
+            .await
+            .unwrap();
+    }
 
     #[test]
     fn stored_times_sort_as_text_and_parse_back() {

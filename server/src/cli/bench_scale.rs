@@ -241,7 +241,7 @@ struct Ids {
 async fn seed_accounts(pool: &SqlitePool, n: usize) -> anyhow::Result<Ids> {
     let hash = crate::lab::accounts::credentials::hash_password(PASSWORD)
         .map_err(|e| anyhow::anyhow!(e.reason))?;
-    let mut tx = pool.begin().await?;
+    let mut tx = crate::db::begin_write(pool).await?;
     let admin = insert_user(&mut *tx, "root", &hash, Role::Admin).await?;
     let instructor = insert_user(&mut *tx, "carol", &hash, Role::Instructor).await?;
     let mut students = Vec::with_capacity(n);
@@ -257,7 +257,7 @@ async fn seed_accounts(pool: &SqlitePool, n: usize) -> anyhow::Result<Ids> {
     let course =
         crate::lab::courses::create(pool, instructor, "Control engineering, bench semester")
             .await?;
-    let mut tx = pool.begin().await?;
+    let mut tx = crate::db::begin_write(pool).await?;
     for (id, _) in &students {
         crate::lab::courses::enrol(&mut *tx, course, *id).await?;
     }
@@ -412,7 +412,7 @@ async fn clone_rows(
     let first = ids.students[0].0;
     let jb = jobs::max_id(pool).await?;
     let (ab, gb) = grading::max_ids(pool).await?;
-    let mut tx = pool.begin().await?;
+    let mut tx = crate::db::begin_write(pool).await?;
     // Rows i = 1..m: student first + (i-1) % n, attempt number (i-1) / n + 2 (the
     // template is the first student's attempt 1).
     jobs::copy_jobs(&mut tx, job, m as i64, jb, (first, n)).await?;

@@ -237,7 +237,7 @@ pub async fn import_roster(db: &SqlitePool, id: i64, text: &str) -> ApiResult<Ro
         .hash_many(new_passwords)
         .await?
         .into_iter();
-    let mut tx = db.begin().await?;
+    let mut tx = crate::db::begin_write(db).await?;
     let mut created = Vec::new();
     let mut enrolled = Vec::new();
     for ((name, _), found) in rows.iter().zip(existing) {

@@ -47,7 +47,7 @@ pub async fn insert(
     policy: Policy,
 ) -> ApiResult<i64> {
     let now = db::now();
-    let mut tx = pool.begin().await?;
+    let mut tx = crate::db::begin_write(pool).await?;
     let policy = policy.as_str();
     let id = sqlx::query_scalar!(
         r#"INSERT INTO assignments (course_id, created_by, current_version, gradebook, created_at)
@@ -81,7 +81,7 @@ pub async fn add_version(
     user_id: i64,
     spec: &Assignment,
 ) -> ApiResult<i64> {
-    let mut tx = pool.begin().await?;
+    let mut tx = crate::db::begin_write(pool).await?;
     let v = sqlx::query_scalar!(
         r#"UPDATE assignments SET current_version = current_version + 1 WHERE id = ?
          RETURNING current_version AS "v!: i64""#,
@@ -315,7 +315,7 @@ pub async fn insert_grade(
         ),
         None => (None, None, None),
     };
-    let mut tx = pool.begin().await?;
+    let mut tx = crate::db::begin_write(pool).await?;
     let now = db::now();
     let id = sqlx::query_scalar!(
         r#"INSERT INTO grades (attempt_id, version, total, metrics_json, score_json, error, note, graded_at)

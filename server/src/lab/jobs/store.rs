@@ -328,7 +328,7 @@ pub async fn finish(pool: &SqlitePool, id: i64, out: Outcome<'_>) -> ApiResult<b
         .transpose()
         .map_err(ApiError::internal)?);
     let telemetry = out.telemetry.map(|t| t.to_string());
-    let mut tx = pool.begin().await?;
+    let mut tx = crate::db::begin_write(pool).await?;
     let (now, queued, running) = (db::now(), JobStatus::Queued, JobStatus::Running);
     let r = sqlx::query!(
         "UPDATE jobs SET status = ?1, finished_at = ?2, stopped_json = ?3, metrics_json = ?4, telemetry_json = ?5, error = ?6
@@ -448,7 +448,7 @@ pub async fn migrate_recordings(pool: &SqlitePool, batch: i64) -> ApiResult<u64>
         })
         .await
         .map_err(ApiError::internal)??;
-        let mut tx = pool.begin().await?;
+        let mut tx = crate::db::begin_write(pool).await?;
         for (id, blob) in encoded {
             sqlx::query!(
                 "UPDATE recordings SET blob = ?, codec = ? WHERE job_id = ? AND codec = ?",

@@ -168,7 +168,7 @@ async fn apply(
         members: members.len(),
         ..Default::default()
     };
-    let mut tx = db.begin().await?;
+    let mut tx = crate::db::begin_write(db).await?;
     for m in members {
         let Some(sub) = m["user_id"]
             .as_str()

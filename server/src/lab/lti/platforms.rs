@@ -73,7 +73,7 @@ fn check(p: &NewPlatform) -> ApiResult<()> {
 /// with the same issuer and client id. Returns it.
 pub async fn add(db: &SqlitePool, p: &NewPlatform) -> ApiResult<Platform> {
     check(p)?;
-    let mut tx = db.begin().await?;
+    let mut tx = crate::db::begin_write(db).await?;
     let id = store::upsert_platform(&mut *tx, p).await?;
     for d in &p.deployment_ids {
         store::add_deployment(&mut *tx, id, d).await?;

@@ -147,7 +147,7 @@ pub async fn apply(db: &SqlitePool, v: &Verified, lab_url: &str) -> ApiResult<La
     } else {
         opens(db, v, course).await?
     };
-    let mut tx = db.begin().await?;
+    let mut tx = crate::db::begin_write(db).await?;
     let display = v.token.display_name();
     let (user_id, _) = account(
         &mut tx,

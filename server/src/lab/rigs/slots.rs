@@ -128,7 +128,7 @@ pub async fn create(
     (course_id, student_id): (Option<i64>, Option<i64>),
     created_by: i64,
 ) -> ApiResult<i64> {
-    let mut tx = db.begin().await?;
+    let mut tx = crate::db::begin_write(db).await?;
     refuse_overlap(&mut tx, rig, start, end, None).await?;
     let id = store::insert(
         &mut tx,
@@ -144,7 +144,7 @@ pub async fn create(
 
 /// Move a slot of `rig` to `[start, end)`, refusing an overlap with another one.
 pub async fn move_to(db: &SqlitePool, id: i64, rig: &str, start: &str, end: &str) -> ApiResult<()> {
-    let mut tx = db.begin().await?;
+    let mut tx = crate::db::begin_write(db).await?;
     refuse_overlap(&mut tx, rig, start, end, Some(id)).await?;
     store::set_times(&mut tx, id, start, end).await?;
     tx.commit().await?;
