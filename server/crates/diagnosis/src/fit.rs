@@ -44,6 +44,9 @@ pub struct Budget {
     pub scan: bool,
     /// Descents from other local minima of the scan besides its best.
     pub extra_starts: usize,
+    /// Whether to refine the scan's best by parabolic steps along each scanned
+    /// parameter: right where the profile is one valley, meaningless across many.
+    pub parabolic: bool,
 }
 
 impl Default for Budget {
@@ -52,6 +55,7 @@ impl Default for Budget {
             max_iterations: 10,
             scan: true,
             extra_starts: EXTRA_STARTS,
+            parabolic: false,
         }
     }
 }
@@ -89,7 +93,7 @@ pub fn fit(
     };
     let z0: Vec<f64> = params.iter().zip(start).map(|(p, &v)| to_z(p, v)).collect();
     let starts = if budget.scan {
-        scan(params, z0, budget.extra_starts, &mut eval)
+        scan(params, z0, budget, &mut eval)
     } else {
         let r = eval(&z0);
         vec![(sum_sq(&r), z0, r)]
@@ -111,13 +115,37 @@ pub fn fit(
 
 type Point = (f64, Vec<f64>, Vec<f64>);
 
+/// Parabolic steps along a scanned parameter's profile before the descent.
+pub const PARABOLIC_STEPS: usize = 3;
+
+/// The vertex of the parabola through the lowest point of `line` (coordinate,
+/// cost, residuals; sorted by coordinate) and its neighbours, when it is a minimum
+/// and at least a finite-difference step from every point already evaluated.
+fn parabolic_vertex(line: &[(f64, f64, Vec<f64>)]) -> Option<f64> {
+    let k = (0..line.len()).min_by(|&a, &b| line[a].1.total_cmp(&line[b].1))?;
+    if k == 0 || k + 1 >= line.len() {
+        return None;
+    }
+    let ((a, fa, _), (b, fb, _), (c, fc, _)) = (&line[k - 1], &line[k], &line[k + 1]);
+    let (p, q) = ((b - a) * (fb - fc), (b - c) * (fb - fa));
+    let den = p - q;
+    if den == 0.0 || !den.is_finite() || !fa.is_finite() || !fc.is_finite() {
+        return None;
+    }
+    let x = (b - 0.5 * ((b - a) * p - (b - c) * q) / den).clamp(*a, *c);
+    // A minimum: the lowest point lies below the chord through its neighbours.
+    let chord = fa + (fc - fa) * (b - a) / (c - a);
+    let fresh = line.iter().all(|pt| (pt.0 - x).abs() > FD_STEP);
+    (*fb < chord && fresh).then_some(x)
+}
+
 /// Coarse scans, one parameter after another (each at the best value of the ones
 /// before), from `z`: the best point first, then up to `extra_starts` other local
 /// minima of the first scanned parameter's profile.
 fn scan(
     params: &[Param],
     mut z: Vec<f64>,
-    extra_starts: usize,
+    budget: Budget,
     eval: &mut dyn FnMut(&[f64]) -> Vec<f64>,
 ) -> Vec<Point> {
     let r = eval(&z);
@@ -152,12 +180,44 @@ fn scan(
                 .map(|j| &profile[j])
                 .collect();
             minima.sort_by(|a, b| a.0.total_cmp(&b.0));
-            others = minima.into_iter().take(extra_starts).cloned().collect();
+            others = minima
+                .into_iter()
+                .take(budget.extra_starts)
+                .cloned()
+                .collect();
         }
         if profile[k].0 < cost {
             cost = profile[k].0;
             z = profile[k].1.clone();
             best_r = profile[k].2.clone();
+        }
+        // The grid is coarse (a cable's stiffness a factor 3 apart) and the cost
+        // rough at small scale (quantised replays), where a descent from the grid
+        // point can stall or follow a ripple: successive parabolic interpolation
+        // along the profile (the parabolic steps of Brent's line search, Brent,
+        // *Algorithms for Minimization without Derivatives*, 1973, ch. 5) starts it
+        // nearer the valley's floor.
+        if budget.parabolic && profile[k].1 == z {
+            let mut line: Vec<(f64, f64, Vec<f64>)> = profile
+                .iter()
+                .map(|(c, zz, r)| (zz[i], *c, r.clone()))
+                .collect();
+            for _ in 0..PARABOLIC_STEPS {
+                let Some(zi) = parabolic_vertex(&line) else {
+                    break;
+                };
+                let mut zz = z.clone();
+                zz[i] = zi;
+                let rr = eval(&zz);
+                let cc = sum_sq(&rr);
+                if cc < cost {
+                    cost = cc;
+                    z = zz;
+                    best_r = rr.clone();
+                }
+                let at = line.partition_point(|p| p.0 < zi);
+                line.insert(at, (zi, cc, rr));
+            }
         }
     }
     let mut out = vec![(cost, z, best_r)];

@@ -20,13 +20,19 @@ pub const PARAMETER_PENALTY: f64 = 0.03;
 pub const SIGNIFICANT_DROP: f64 = 0.25;
 /// Candidates within this fraction of the best penalised score are look-alikes.
 pub const LOOK_ALIKE: f64 = 0.10;
-/// Candidates of a later round refitted jointly with the effects already chosen:
-/// all of them (more than the vocabulary holds). Ranked by their lone fits on top of
+/// Candidates of a later round on a whole-run replay refitted jointly with the
+/// effects already chosen: all of them (more than the vocabulary holds). Ranked by their lone fits on top of
 /// the chosen effects, the right second effect can rank low: a gain error behind a
 /// Coulomb friction whose Stribeck excess took part of it (an independent
 /// simulator's cart run, tests/data/edge/cart_gain_coulomb_e14) explained little
 /// alone and most jointly.
 pub const BEAM: usize = 16;
+/// Candidates of a later round on refined horizons fitted jointly with the effects
+/// already chosen, the best of the screen (one step each from its first-round
+/// values): enough for the chosen one and its look-alikes.
+pub const SCREENED: usize = 4;
+/// Levenberg-Marquardt iterations of a joint fit of a later round.
+pub const JOINT_ITERATIONS: usize = 6;
 /// Candidates within this fraction of the best are a tie the prior breaks.
 pub const TIE: f64 = 0.02;
 
@@ -101,14 +107,13 @@ impl Problem<'_> {
     /// [`EXTRA_STARTS`] answers come from phase accumulated over a whole-run
     /// replay of an oscillating rod; a refined horizon's segments restart from
     /// fitted states every fraction of a second and accumulate none, so there the
-    /// scan's best valley is descended alone.
+    /// scan's best valley is descended alone, from the vertex of parabolic steps
+    /// along its profile.
     pub fn budget(&self) -> Budget {
+        let one_valley = !self.horizons.is_empty();
         Budget {
-            extra_starts: if self.horizons.is_empty() {
-                EXTRA_STARTS
-            } else {
-                0
-            },
+            extra_starts: if one_valley { 0 } else { EXTRA_STARTS },
+            parabolic: one_valley,
             ..Budget::default()
         }
     }
@@ -333,29 +338,77 @@ impl Problem<'_> {
         }
     }
 
+    /// Fit `new` (a candidate) jointly with the `base` terms, every parameter free,
+    /// from the base's values and `start` for the new one (no scan), and evaluate.
+    pub fn fit_joint(
+        &self,
+        cands: &[Candidate],
+        base: &[Term],
+        new: usize,
+        start: &[f64],
+    ) -> Evaluated {
+        let mut terms = base.to_vec();
+        terms.push(Term {
+            candidate: new,
+            values: start.to_vec(),
+        });
+        let (params, split) = joint_params(cands, &terms);
+        let values: Vec<f64> = terms.iter().flat_map(|t| t.values.clone()).collect();
+        let resid = |v: &[f64]| self.residuals(&self.model(cands, &split(v)));
+        let f = fit(
+            &params,
+            &values,
+            Budget {
+                max_iterations: JOINT_ITERATIONS,
+                scan: false,
+                ..Budget::default()
+            },
+            &resid,
+        );
+        let terms = split(&f.values);
+        let (held, score, per_horizon) = self.held_out(&self.model(cands, &terms));
+        Evaluated {
+            terms,
+            held,
+            score,
+            train_cost: f.cost,
+            evaluations: f.evaluations + 1,
+            per_horizon,
+        }
+    }
+
+    /// The screen of a later round: `new` (a candidate) on top of the fixed `base`
+    /// terms after one Levenberg-Marquardt step from `start`: its training cost,
+    /// values and replays spent.
+    pub fn screen(
+        &self,
+        cands: &[Candidate],
+        base: &[Term],
+        new: usize,
+        start: &[f64],
+    ) -> (f64, Vec<f64>, usize) {
+        let resid = |v: &[f64]| {
+            let mut terms = base.to_vec();
+            terms.push(Term {
+                candidate: new,
+                values: v.to_vec(),
+            });
+            self.residuals(&self.model(cands, &terms))
+        };
+        let budget = Budget {
+            max_iterations: 1,
+            scan: false,
+            extra_starts: 0,
+            parabolic: false,
+        };
+        let f = fit(&cands[new].params, start, budget, &resid);
+        (f.cost, f.values, f.evaluations)
+    }
+
     /// Refit all terms' parameters jointly, from their current values.
     pub fn polish(&self, cands: &[Candidate], e: &Evaluated) -> Evaluated {
-        let params: Vec<Param> = e
-            .terms
-            .iter()
-            .flat_map(|t| cands[t.candidate].params.clone())
-            .collect();
+        let (params, split) = joint_params(cands, &e.terms);
         let start: Vec<f64> = e.terms.iter().flat_map(|t| t.values.clone()).collect();
-        let split = |v: &[f64]| -> Vec<Term> {
-            let mut i = 0;
-            e.terms
-                .iter()
-                .map(|t| {
-                    let k = t.values.len();
-                    let out = Term {
-                        candidate: t.candidate,
-                        values: v[i..i + k].to_vec(),
-                    };
-                    i += k;
-                    out
-                })
-                .collect()
-        };
         let resid = |v: &[f64]| self.residuals(&self.model(cands, &split(v)));
         let f = fit(
             &params,
@@ -431,22 +484,59 @@ pub fn search(
         if todo.is_empty() {
             break;
         }
-        let mut fits: Vec<Evaluated> = todo
-            .par_iter()
-            .map(|&i| {
-                let e = prob.fit_added(cands, &base, i, prob.budget());
-                let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                progress(d, total);
-                e
+        // On refined horizons every segment restarts from fitted states, so a
+        // candidate's cost has the one valley the first round's scan found (see
+        // `Problem::budget`): a later round screens each candidate by one
+        // Levenberg-Marquardt step from its first-round values on top of the effects
+        // already chosen, and fits the [`SCREENED`] best jointly with them.
+        let joint = round > 0 && !prob.horizons.is_empty();
+        let tick = || {
+            let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            progress(d, total);
+        };
+        let first_values = |i: usize| {
+            singles.iter().find_map(|s: &Evaluated| {
+                s.terms
+                    .last()
+                    .filter(|t| t.candidate == i)
+                    .map(|t| t.values.clone())
             })
-            .collect();
+        };
+        let mut fits: Vec<Evaluated> = if joint {
+            let mut screened: Vec<(f64, usize, Vec<f64>, usize)> = todo
+                .par_iter()
+                .map(|&i| {
+                    let start = first_values(i).unwrap_or_else(|| cands[i].init());
+                    let (cost, values, evals) = prob.screen(cands, &base, i, &start);
+                    tick();
+                    let penalised =
+                        cost.sqrt() * (1.0 + PARAMETER_PENALTY * cands[i].params.len() as f64);
+                    (penalised, i, values, evals)
+                })
+                .collect();
+            evaluations += screened.iter().map(|s| s.3).sum::<usize>();
+            screened.sort_by(|a, b| a.0.total_cmp(&b.0));
+            screened.truncate(SCREENED);
+            screened
+                .par_iter()
+                .map(|(_, i, v, _)| prob.fit_joint(cands, &base, *i, v))
+                .collect()
+        } else {
+            todo.par_iter()
+                .map(|&i| {
+                    let e = prob.fit_added(cands, &base, i, prob.budget());
+                    tick();
+                    e
+                })
+                .collect()
+        };
         evaluations += fits.iter().map(|f| f.evaluations).sum::<usize>();
         fits.sort_by(|a, b| a.penalised(cands).total_cmp(&b.penalised(cands)));
         // Beyond the first effect, every candidate is refitted jointly with the effects
         // already chosen: an effect fitted alone absorbs part of another's error (a
         // Stribeck excess takes some of a gain error), and only the joint fit shows
         // what the pair explains.
-        if round > 0 {
+        if round > 0 && !joint {
             let k = BEAM.min(fits.len());
             let joint: Vec<Evaluated> = fits[..k]
                 .par_iter()
@@ -518,8 +608,13 @@ pub fn search(
                 group.push(f.clone());
             }
         }
-        let chosen = prob.polish(cands, &group[0]);
-        evaluations += chosen.evaluations;
+        let chosen = if joint {
+            group[0].clone()
+        } else {
+            let c = prob.polish(cands, &group[0]);
+            evaluations += c.evaluations;
+            c
+        };
         let alternatives: Vec<Evaluated> = group[1..].to_vec();
         for a in &alternatives {
             if let Some(t) = a.terms.last() {
@@ -545,6 +640,34 @@ pub fn search(
         steps,
         evaluations,
     }
+}
+
+/// The parameters of `terms` one after the other, and the map from a vector of
+/// their values back to terms.
+fn joint_params<'t>(
+    cands: &[Candidate],
+    terms: &'t [Term],
+) -> (Vec<Param>, impl Fn(&[f64]) -> Vec<Term> + Sync + 't) {
+    let params = terms
+        .iter()
+        .flat_map(|t| cands[t.candidate].params.clone())
+        .collect();
+    let split = move |v: &[f64]| -> Vec<Term> {
+        let mut i = 0;
+        terms
+            .iter()
+            .map(|t| {
+                let k = t.values.len();
+                let out = Term {
+                    candidate: t.candidate,
+                    values: v[i..i + k].to_vec(),
+                };
+                i += k;
+                out
+            })
+            .collect()
+    };
+    (params, split)
 }
 
 fn last_implausibility(cands: &[Candidate], e: &Evaluated) -> f64 {
