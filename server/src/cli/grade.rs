@@ -9,10 +9,10 @@
 //! - `grade --bench N --assignment A.toml [--json]`: grades N generated submissions
 //!   and reports the throughput.
 
-use crate::lab::grading::assignment::Assignment;
 use crate::lab::grading::batch::{self, BatchRow, ControllerSubmission, Loaded};
 use crate::lab::grading::{grade_recording, Report};
 use anyhow::{bail, Context};
+use grading::assignment::Assignment;
 use indicatif::{ProgressBar, ProgressStyle};
 use rt_loop::configuration::Configuration;
 use rt_loop::recording::Recording;

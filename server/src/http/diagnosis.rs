@@ -115,7 +115,7 @@ async fn usable_recording(st: &AppState, id: i64) -> ApiResult<rt_loop::recordin
     let rec =
         rt_loop::recording::Recording::from_reader(&side, csv.as_bytes(), &format!("job {id}"))
             .map_err(unusable)?;
-    if let Some(t) = crate::lab::bounds::first_non_finite(&rec) {
+    if let Some(t) = grading::bounds::first_non_finite(&rec) {
         return Err(unusable(format!(
             "it holds NaN or infinite values from t = {t} s"
         )));

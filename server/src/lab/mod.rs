@@ -3,7 +3,6 @@
 //! here knows about HTTP (the `http` layer calls in, never the other way).
 
 pub mod accounts;
-pub mod bounds;
 pub mod courses;
 pub mod error;
 pub mod events;

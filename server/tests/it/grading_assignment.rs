@@ -2,10 +2,10 @@
 //! scores follow the rules, and grading on the virtual model ranks controllers as
 //! a person would.
 
-use server::lab::grading::assignment::{Assignment, Rule, RunsOn};
+use grading::assignment::{Assignment, Rule, RunsOn};
+use grading::metrics::MetricName;
+use grading::score::rule_score;
 use server::lab::grading::batch::{grade_submission, parse_submission, ControllerSubmission};
-use server::lab::grading::metrics::MetricName;
-use server::lab::grading::score::rule_score;
 use std::path::PathBuf;
 
 fn docs(name: &str) -> PathBuf {

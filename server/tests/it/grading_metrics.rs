@@ -1,8 +1,8 @@
 //! Each metric on signals whose answer is known in closed form.
 
+use grading::metrics::{compute, LqrWeights, MetricContext, MetricSettings, QMatrix};
 use rt_loop::recording::{Recording, Sidecar};
 use rt_loop::sim::Disturbance;
-use server::lab::grading::metrics::{compute, LqrWeights, MetricContext, MetricSettings, QMatrix};
 use std::f64::consts::PI;
 
 const DT: f64 = 0.0005;

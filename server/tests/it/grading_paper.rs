@@ -1,12 +1,12 @@
 //! The metrics on the paper's two experiments, simulated with rt_loop::sim, and on
 //! the reference rig's recordings (tests/data).
 
+use grading::metrics::{compute, MetricContext, MetricSettings, QMatrix};
 use rt_loop::configuration::Configuration;
 use rt_loop::recording::Recording;
 use rt_loop::reference::Reference;
 use rt_loop::sim::{simulate, Experiment};
 use rt_loop::RigParams;
-use server::lab::grading::metrics::{compute, MetricContext, MetricSettings, QMatrix};
 use std::path::PathBuf;
 
 const GANTRY_K: [f64; 5] = [134.67, 45.15, -55.60, 4.09, -146.18];

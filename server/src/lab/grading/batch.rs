@@ -3,10 +3,10 @@
 //! `{"poles": [[re, im], ...]}` or `{"lqr": {"q": [...], "r": R}}` (the job API's
 //! controller forms); its name is the file's stem.
 
-use super::assignment::Assignment;
-use super::error::{GradeError, SubmissionError};
-use super::metrics::{self, Metrics, QMatrix, StopInfo};
-use super::score::{self, Score};
+use grading::assignment::Assignment;
+use grading::error::{GradeError, SubmissionError};
+use grading::metrics::{self, Metrics, QMatrix, StopInfo};
+use grading::score::{self, Score};
 use indicatif::ProgressBar;
 use rayon::prelude::*;
 use rt_loop::configuration::Configuration;

@@ -1,21 +1,18 @@
-//! Assignments and automated grading: the metrics of a recording, the
-//! assignment that says which metrics count and how, the scores, and grading a
-//! folder of controller submissions on the virtual model.
+//! Automated grading in the lab: a recording graded into a [`Report`], a folder of
+//! controller submissions graded on the virtual model, the gradebook and the
+//! assignments' and grades' storage. What is computed (the metrics, the assignment
+//! and its validation, the scores) is the `grading` crate's.
 
-pub mod assignment;
 pub mod batch;
-pub mod error;
 pub mod gradebook;
-pub mod metrics;
-pub mod score;
 pub mod store;
 
-use assignment::Assignment;
-use error::GradeError;
-use metrics::{MetricContext, MetricSettings, Metrics, StopInfo};
+use grading::assignment::Assignment;
+use grading::error::GradeError;
+use grading::metrics::{self, MetricContext, MetricSettings, Metrics, StopInfo};
+use grading::score::{self, Score};
 use rt_loop::recording::Recording;
 use rt_loop::RigParams;
-use score::Score;
 use serde::{Deserialize, Serialize};
 
 /// What grading a recording produces: the metrics, and the score when an

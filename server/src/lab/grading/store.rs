@@ -1,12 +1,12 @@
 //! Assignments, attempts and grades in SQLite (migrations/0002_grading.sql).
 
-use super::assignment::Assignment;
 use super::gradebook::{Policy, Tally};
-use super::score::Score;
 use super::Report;
 use crate::db;
 use crate::lab::error::{ApiError, ApiResult};
 use crate::lab::job_status::JobStatus;
+use grading::assignment::Assignment;
+use grading::score::Score;
 use serde::Serialize;
 use sqlx::SqlitePool;
 

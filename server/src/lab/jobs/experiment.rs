@@ -2,7 +2,8 @@
 //! configuration, gains and reference on the target's model, with the rig's
 //! supervisor limits (soft limit on the cart, fall limit upright).
 
-use super::submission::{FALL_LIMIT_RAD, SOFT_LIMIT_M};
+use super::submission::FALL_LIMIT_RAD;
+use grading::limits::SOFT_LIMIT_M;
 use rt_loop::recording::ControllerSpec;
 use rt_loop::reference::Reference;
 use rt_loop::sim::{Drive, Experiment};

@@ -1,7 +1,7 @@
 //! What a student first wants to know about a run, computed from its recording:
 //! the summary grading's metrics also hold ([`RunMetrics`]), under the same names.
 
-pub use crate::lab::grading::metrics::RunMetrics as Metrics;
+use grading::metrics::RunMetrics;
 use rt_loop::recording::Recording;
 use rt_loop::Configuration;
 
@@ -11,8 +11,8 @@ pub fn compute(
     configuration: Configuration,
     force_limit_n: f64,
     stop_hits: u32,
-) -> Metrics {
-    Metrics::of(
+) -> RunMetrics {
+    RunMetrics::of(
         rec,
         configuration,
         force_limit_n,

@@ -4,9 +4,10 @@
 
 use super::design::Designed;
 use super::experiment;
-use super::submission::{Submission, FALL_LIMIT_RAD, SOFT_LIMIT_M};
+use super::submission::{Submission, FALL_LIMIT_RAD};
 use crate::lab::error::{ApiError, ApiResult};
 use ::http::StatusCode;
+use grading::limits::SOFT_LIMIT_M;
 use rt_loop::sim::{simulate, StopReason};
 use rt_loop::RigParams;
 use serde_json::json;

@@ -4,13 +4,13 @@
 //! row per sample.
 
 use super::design::Designed;
-use super::metrics::Metrics;
 use super::recording_codec;
 use super::submission::Submission;
 use super::JobStatus;
 use crate::db;
 use crate::lab::error::{ApiError, ApiResult};
 use flate2::read::DeflateDecoder;
+use grading::metrics::RunMetrics;
 use rt_loop::recording::Recording;
 
 use sqlx::SqlitePool;
@@ -270,7 +270,7 @@ pub async fn mark_running(pool: &SqlitePool, id: i64) -> ApiResult<bool> {
 pub struct Outcome<'a> {
     pub status: JobStatus,
     pub stopped: Option<Stopped>,
-    pub metrics: Option<Metrics>,
+    pub metrics: Option<RunMetrics>,
     pub telemetry: Option<serde_json::Value>,
     pub error: Option<String>,
     pub recording: Option<&'a Recording>,
@@ -295,7 +295,7 @@ impl Outcome<'_> {
 pub async fn finish(pool: &SqlitePool, id: i64, out: Outcome<'_>) -> ApiResult<bool> {
     // No NaN or infinity is stored: such a run failed, and its recording is dropped.
     let mut out = out;
-    if let Some(t) = out.recording.and_then(crate::lab::bounds::first_non_finite) {
+    if let Some(t) = out.recording.and_then(grading::bounds::first_non_finite) {
         out.status = JobStatus::Failed;
         out.error = Some(format!(
             "the run's state left the finite numbers at t = {t:.4} s; its recording is not kept"

@@ -1,15 +1,17 @@
 //! A job submission (`POST /api/jobs`): its shape, and every validation rule, each
 //! failure naming the field and the reason (docs/api.md, "POST /api/jobs").
 
-use crate::lab::bounds;
 use crate::lab::error::{ApiError, ApiResult};
+use grading::bounds;
+use grading::limits::SOFT_LIMIT_M;
 use rt_loop::reference::Reference;
 use rt_loop::sim::Disturbance;
 use rt_loop::Configuration;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
-pub use crate::lab::limits::{FALL_LIMIT_RAD, MAX_DURATION_S, SOFT_LIMIT_M};
+pub use crate::lab::limits::{FALL_LIMIT_RAD, MAX_DURATION_S};
+
 /// Fastest closed-loop pole accepted (rad/s), well under the 2 kHz loop's Nyquist
 /// rate (6283 rad/s).
 pub const MAX_POLE_RAD_S: f64 = 1000.0;

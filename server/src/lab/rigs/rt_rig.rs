@@ -4,7 +4,8 @@
 
 use super::driver::Stopped;
 use super::driver::{DriverError, DriverEvent, RigDriver, Sample};
-use crate::lab::limits::{FALL_LIMIT_RAD, MAX_DURATION_S, SOFT_LIMIT_M};
+use crate::lab::limits::{FALL_LIMIT_RAD, MAX_DURATION_S};
+use grading::limits::SOFT_LIMIT_M;
 use rt_loop::daq::serial::{SerialConfig, SerialDaq};
 use rt_loop::daq::sim::SimDaq;
 use rt_loop::daq::Daq;

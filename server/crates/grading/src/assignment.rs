@@ -3,9 +3,9 @@
 //! criteria it is graded by. Read from TOML (the CLI) or JSON (the API), then
 //! validated; every error names the field.
 
-use super::metrics::{MetricName, MetricSettings};
-use crate::lab::bounds;
-use crate::lab::limits::SOFT_LIMIT_M;
+use crate::bounds;
+use crate::limits::SOFT_LIMIT_M;
+use crate::metrics::{MetricName, MetricSettings};
 use rt_loop::configuration::Configuration;
 use rt_loop::recording::ControllerSpec;
 use rt_loop::reference::Reference;
@@ -42,7 +42,7 @@ pub struct SupervisorLimits {
 impl Default for SupervisorLimits {
     fn default() -> Self {
         Self {
-            soft_limit_m: 0.13,
+            soft_limit_m: SOFT_LIMIT_M,
             fall_limit_rad: 0.6,
         }
     }
@@ -246,11 +246,11 @@ impl Assignment {
                 "assignments are gantry, inverted or swing_up",
             ));
         }
-        crate::lab::bounds::run_duration(self.duration_s, MAX_DURATION_S)
+        bounds::run_duration(self.duration_s, MAX_DURATION_S)
             .map_err(|(f, r)| AssignmentError::new(f, r))?;
         self.reference
             .validate()
-            .and_then(|()| crate::lab::bounds::reference(&self.reference, MAX_DURATION_S))
+            .and_then(|()| bounds::reference(&self.reference, MAX_DURATION_S))
             .map_err(|(f, r)| AssignmentError::new(format!("reference.{f}"), r))?;
         let peak = self.reference.peak(self.duration_s);
         if peak >= self.supervisor.soft_limit_m {
@@ -463,7 +463,7 @@ impl Assignment {
 fn validate_disturbance(d: &Disturbance, duration_s: f64) -> Result<(), AssignmentError> {
     d.check(duration_s)
         .map_err(|(f, r)| (f.to_string(), r.to_string()))
-        .and_then(|()| crate::lab::bounds::disturbance(d, duration_s))
+        .and_then(|()| bounds::disturbance(d, duration_s))
         .map_err(|(f, r)| AssignmentError::new(format!("disturbance.{f}"), r))
 }
 

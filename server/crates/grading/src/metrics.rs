@@ -23,7 +23,7 @@
 //!   stop time included): what follows is the rig made safe (force zero), not the
 //!   controller's doing. `duration_s` stays the recording's length.
 
-use super::error::{GradeError, NoValue, WeightsError};
+use crate::error::{GradeError, NoValue, WeightsError};
 use rt_loop::configuration::Configuration;
 use rt_loop::controller::wrap_pi;
 use rt_loop::estimator::SlopeEstimator;
@@ -315,7 +315,7 @@ pub struct StepMetrics {
 /// metrics hold it. Rows written before the names were shared say `max_abs_u_n`
 /// and `saturated_fraction`; grades written before hold only the force and the
 /// duration (the rest reads as 0).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct RunMetrics {
     #[serde(default)]
     pub samples: usize,

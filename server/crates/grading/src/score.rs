@@ -2,8 +2,8 @@
 //! in percent. A metric that has no value (a step that never settled, a pendulum
 //! that never came up) scores 0, with the reason in the note.
 
-use super::assignment::{Assignment, Rule};
-use super::metrics::{MetricName, Metrics};
+use crate::assignment::{Assignment, Rule};
+use crate::metrics::{MetricName, Metrics};
 use serde::{Deserialize, Serialize};
 
 /// One criterion's outcome.
