@@ -3,7 +3,7 @@
 //! The route list against the OpenAPI document, then validation and access as
 //! docs/api.md states them: exact statuses, error codes and fields.
 
-use crate::common::K_GANTRY;
+use crate::common::{ASSIGNMENT, K_GANTRY};
 use axum::body::Body;
 use axum::http::header::{AUTHORIZATION, CONTENT_LENGTH, CONTENT_TYPE, COOKIE, ORIGIN};
 use axum::http::{Method, Request, StatusCode};
@@ -720,22 +720,3 @@ async fn an_oversized_body_is_413() {
         );
     }
 }
-
-/// The assignment of `grading_api.rs`, the virtual target.
-const ASSIGNMENT: &str = r#"
-title = "Gantry crane: square-wave tracking"
-configuration = "gantry"
-duration_s = 8.0
-runs_on = "virtual"
-deadline = "2099-01-01T00:00:00Z"
-max_attempts = 2
-[reference]
-kind = "square"
-amplitude = 0.05
-period = 8.0
-[[criteria]]
-metric = "settling_time_s"
-weight = 3
-full = 3.0
-zero = 6.0
-"#;

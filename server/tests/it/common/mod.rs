@@ -19,6 +19,27 @@ pub const K_INVERTED: [f64; 5] = [-67.25, -38.33, 95.73, 13.07, 60.94];
 /// The paper's gantry pole-placement gains.
 pub const K_GANTRY: [f64; 5] = [134.67, 45.15, -55.60, 4.09, -146.18];
 
+/// A gantry square-wave assignment on the virtual target (TOML), open until 2099,
+/// two attempts, one criterion: `grading_api.rs`'s assignment cut down, for tests
+/// that need an assignment to exist rather than a grade to check.
+pub const ASSIGNMENT: &str = r#"
+title = "Gantry crane: square-wave tracking"
+configuration = "gantry"
+duration_s = 8.0
+runs_on = "virtual"
+deadline = "2099-01-01T00:00:00Z"
+max_attempts = 2
+[reference]
+kind = "square"
+amplitude = 0.05
+period = 8.0
+[[criteria]]
+metric = "settling_time_s"
+weight = 3
+full = 3.0
+zero = 6.0
+"#;
+
 pub struct Server {
     child: Child,
     pub base: String,
