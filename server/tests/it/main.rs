@@ -22,7 +22,6 @@ mod grading_api;
 mod grading_assignment;
 mod grading_cli;
 mod grading_gradebook;
-mod grading_metrics;
 mod grading_paper;
 mod layers;
 mod login_memory;

@@ -4,7 +4,7 @@
 //! validated; every error names the field.
 
 use crate::bounds;
-use crate::limits::SOFT_LIMIT_M;
+use crate::limits::{FALL_LIMIT_RAD, MAX_DURATION_S, SOFT_LIMIT_M};
 use crate::metrics::{MetricName, MetricSettings};
 use rt_loop::configuration::Configuration;
 use rt_loop::recording::ControllerSpec;
@@ -13,9 +13,6 @@ use rt_loop::sim::{Disturbance, Experiment};
 use rt_loop::RigParams;
 use serde::{Deserialize, Serialize};
 use time::OffsetDateTime;
-
-/// Longest run an assignment may ask (s): the job limit of the lab.
-pub const MAX_DURATION_S: f64 = 60.0;
 
 /// Where submissions run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -43,7 +40,7 @@ impl Default for SupervisorLimits {
     fn default() -> Self {
         Self {
             soft_limit_m: SOFT_LIMIT_M,
-            fall_limit_rad: 0.6,
+            fall_limit_rad: FALL_LIMIT_RAD,
         }
     }
 }
