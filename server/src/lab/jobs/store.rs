@@ -13,7 +13,7 @@ use flate2::read::DeflateDecoder;
 use grading::metrics::RunMetrics;
 use rt_loop::recording::Recording;
 
-use sqlx::SqlitePool;
+use sqlx::{Execute, SqlitePool};
 use std::io::Read;
 
 /// A job's row (with its owner's name).
@@ -38,11 +38,6 @@ pub struct JobRow {
     pub telemetry_json: Option<String>,
     pub error: Option<String>,
 }
-
-const SELECT: &str = "SELECT j.id, j.owner_id, u.name AS owner_name, j.target, j.configuration, j.request_json,
-    j.gains_json, j.poles_json, j.duration_s, j.status, j.request_sha256, j.created_at, j.started_at,
-    j.finished_at, j.stopped_json, j.metrics_json, j.telemetry_json, j.error
-    FROM jobs j JOIN users u ON u.id = j.owner_id";
 
 pub use crate::lab::rigs::driver::Stopped;
 
@@ -179,6 +174,123 @@ pub enum Visible {
     Teaching(i64),
 }
 
+/// The checked statement of a page of jobs for each visibility and status filter,
+/// bound to `$before`, `$user`, `$status` and `$limit`, handed to `$then` (`|q|
+/// expr`, one arm per statement: each has its own type). Each case is its own
+/// statement so that each uses its index (migrations/0004_scale.sql): the owner's
+/// index for one user, the status index for one status, the primary key (from the
+/// cursor down, stopping after `limit` rows) for the rest. In the instructor's,
+/// `+` keeps the planner off the owner index: merging every visible owner's jobs
+/// and sorting them costs O(visible jobs) a page, where walking the primary key
+/// down from the cursor stops after `limit` visible rows (each checked through the
+/// attempts' and members' indexes); its rule is `courses::instructor_sees_job`
+/// (a unit test holds the two the same).
+macro_rules! with_list_query {
+    ($visible:expr, $before:expr, $user:expr, $status:expr, $limit:expr, |$q:ident| $then:expr) => {
+        match ($visible, $status) {
+            (Visible::All, None) => {
+                let $q = sqlx::query_as!(
+                    JobRow,
+                    r#"SELECT j.id AS "id!", j.owner_id, u.name AS owner_name, j.target, j.configuration, j.request_json,
+    j.gains_json, j.poles_json, j.duration_s, j.status AS "status: JobStatus", j.request_sha256, j.created_at,
+    j.started_at, j.finished_at, j.stopped_json, j.metrics_json, j.telemetry_json, j.error
+    FROM jobs j JOIN users u ON u.id = j.owner_id
+    WHERE j.id < ?1 ORDER BY j.id DESC LIMIT ?2"#,
+                    $before,
+                    $limit
+                );
+                $then
+            }
+            (Visible::All, Some(status)) => {
+                let $q = sqlx::query_as!(
+                    JobRow,
+                    r#"SELECT j.id AS "id!", j.owner_id, u.name AS owner_name, j.target, j.configuration, j.request_json,
+    j.gains_json, j.poles_json, j.duration_s, j.status AS "status: JobStatus", j.request_sha256, j.created_at,
+    j.started_at, j.finished_at, j.stopped_json, j.metrics_json, j.telemetry_json, j.error
+    FROM jobs j JOIN users u ON u.id = j.owner_id
+    WHERE j.id < ?1 AND j.status = ?2 ORDER BY j.id DESC LIMIT ?3"#,
+                    $before,
+                    status,
+                    $limit
+                );
+                $then
+            }
+            (Visible::Own(_), None) => {
+                let $q = sqlx::query_as!(
+                    JobRow,
+                    r#"SELECT j.id AS "id!", j.owner_id, u.name AS owner_name, j.target, j.configuration, j.request_json,
+    j.gains_json, j.poles_json, j.duration_s, j.status AS "status: JobStatus", j.request_sha256, j.created_at,
+    j.started_at, j.finished_at, j.stopped_json, j.metrics_json, j.telemetry_json, j.error
+    FROM jobs j JOIN users u ON u.id = j.owner_id
+    WHERE j.id < ?1 AND j.owner_id = ?2 ORDER BY j.id DESC LIMIT ?3"#,
+                    $before,
+                    $user,
+                    $limit
+                );
+                $then
+            }
+            (Visible::Own(_), Some(status)) => {
+                let $q = sqlx::query_as!(
+                    JobRow,
+                    r#"SELECT j.id AS "id!", j.owner_id, u.name AS owner_name, j.target, j.configuration, j.request_json,
+    j.gains_json, j.poles_json, j.duration_s, j.status AS "status: JobStatus", j.request_sha256, j.created_at,
+    j.started_at, j.finished_at, j.stopped_json, j.metrics_json, j.telemetry_json, j.error
+    FROM jobs j JOIN users u ON u.id = j.owner_id
+    WHERE j.id < ?1 AND j.owner_id = ?2 AND j.status = ?3 ORDER BY j.id DESC LIMIT ?4"#,
+                    $before,
+                    $user,
+                    status,
+                    $limit
+                );
+                $then
+            }
+            (Visible::Teaching(_), None) => {
+                let $q = sqlx::query_as!(
+                    JobRow,
+                    r#"SELECT j.id AS "id!", j.owner_id, u.name AS owner_name, j.target, j.configuration, j.request_json,
+    j.gains_json, j.poles_json, j.duration_s, j.status AS "status: JobStatus", j.request_sha256, j.created_at,
+    j.started_at, j.finished_at, j.stopped_json, j.metrics_json, j.telemetry_json, j.error
+    FROM jobs j JOIN users u ON u.id = j.owner_id
+    WHERE j.id < ?1 AND (+j.owner_id = ?2 OR (EXISTS (SELECT 1 FROM attempts a JOIN assignments g ON g.id = a.assignment_id
+            JOIN courses c ON c.id = g.course_id
+            WHERE a.job_id = j.id AND c.instructor_id = ?2)
+        OR (NOT EXISTS (SELECT 1 FROM attempts b WHERE b.job_id = j.id)
+            AND EXISTS (SELECT 1 FROM course_members m JOIN courses k ON k.id = m.course_id
+                WHERE m.user_id = j.owner_id AND k.instructor_id = ?2
+                  AND (m.enrolled_at IS NULL OR m.enrolled_at <= j.created_at)))))
+    ORDER BY j.id DESC LIMIT ?3"#,
+                    $before,
+                    $user,
+                    $limit
+                );
+                $then
+            }
+            (Visible::Teaching(_), Some(status)) => {
+                let $q = sqlx::query_as!(
+                    JobRow,
+                    r#"SELECT j.id AS "id!", j.owner_id, u.name AS owner_name, j.target, j.configuration, j.request_json,
+    j.gains_json, j.poles_json, j.duration_s, j.status AS "status: JobStatus", j.request_sha256, j.created_at,
+    j.started_at, j.finished_at, j.stopped_json, j.metrics_json, j.telemetry_json, j.error
+    FROM jobs j JOIN users u ON u.id = j.owner_id
+    WHERE j.id < ?1 AND (+j.owner_id = ?2 OR (EXISTS (SELECT 1 FROM attempts a JOIN assignments g ON g.id = a.assignment_id
+            JOIN courses c ON c.id = g.course_id
+            WHERE a.job_id = j.id AND c.instructor_id = ?2)
+        OR (NOT EXISTS (SELECT 1 FROM attempts b WHERE b.job_id = j.id)
+            AND EXISTS (SELECT 1 FROM course_members m JOIN courses k ON k.id = m.course_id
+                WHERE m.user_id = j.owner_id AND k.instructor_id = ?2
+                  AND (m.enrolled_at IS NULL OR m.enrolled_at <= j.created_at)))))
+    AND j.status = ?3 ORDER BY j.id DESC LIMIT ?4"#,
+                    $before,
+                    $user,
+                    status,
+                    $limit
+                );
+                $then
+            }
+        }
+    };
+}
+
 /// A page of jobs, newest first: those with an id below `before` (all when
 /// `None`), at most `limit`, optionally of one status.
 pub async fn list(
@@ -189,37 +301,28 @@ pub async fn list(
     limit: i64,
 ) -> ApiResult<Vec<JobRow>> {
     let user = match visible {
-        Visible::All => None,
-        Visible::Own(u) | Visible::Teaching(u) => Some(u),
+        Visible::All => 0,
+        Visible::Own(u) | Visible::Teaching(u) => u,
     };
-    Ok(sqlx::query_as(&list_sql(visible, status.is_some()))
-        .bind(before.unwrap_or(i64::MAX))
-        .bind(user)
-        .bind(status)
-        .bind(limit)
-        .fetch_all(pool)
-        .await?)
+    let before = before.unwrap_or(i64::MAX);
+    Ok(with_list_query!(
+        visible,
+        before,
+        user,
+        status,
+        limit,
+        |q| q.fetch_all(pool).await?
+    ))
 }
 
-/// The statement of `list` (?1 before, ?2 user, ?3 status, ?4 limit). Each case
-/// is its own statement so that each uses its index (migrations/0004_scale.sql):
-/// the owner's index for one user, the primary key (from the cursor down,
-/// stopping after `limit` rows) for the rest.
+/// The statement of `list` for a visibility and a status filter (for the plan
+/// test).
 pub fn list_sql(visible: Visible, by_status: bool) -> String {
-    let who = match visible {
-        Visible::All => String::new(),
-        Visible::Own(_) => " AND j.owner_id = ?2".into(),
-        // `+` keeps the planner off the owner index here: merging every visible
-        // owner's jobs and sorting them costs O(visible jobs) a page, where walking
-        // the primary key down from the cursor stops after `limit` visible rows
-        // (each checked through the attempts' and members' indexes).
-        Visible::Teaching(_) => format!(
-            " AND (+j.owner_id = ?2 OR {})",
-            crate::lab::courses::instructor_sees_job("?2")
-        ),
-    };
-    let status = if by_status { " AND j.status = ?3" } else { "" };
-    format!("{SELECT} WHERE j.id < ?1{who}{status} ORDER BY j.id DESC LIMIT ?4")
+    let (before, user, limit) = (0i64, 0i64, 0i64);
+    let status = by_status.then_some(JobStatus::Queued);
+    with_list_query!(visible, before, user, status, limit, |q| q
+        .sql()
+        .to_string())
 }
 
 /// How many queued virtual jobs are older than job `id` (its place in the pool's queue).
@@ -558,4 +661,23 @@ pub async fn recording_stored_bytes(pool: &SqlitePool, id: i64) -> Result<i64, s
     )
     .fetch_one(pool)
     .await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Whitespace-normalised SQL.
+    fn words(sql: &str) -> String {
+        sql.split_whitespace().collect::<Vec<_>>().join(" ")
+    }
+
+    #[test]
+    fn the_instructors_checked_list_holds_the_access_rule() {
+        let rule = words(&crate::lab::courses::instructor_sees_job("?2"));
+        for by_status in [false, true] {
+            let sql = words(&list_sql(Visible::Teaching(1), by_status));
+            assert!(sql.contains(&rule), "{sql}\nlacks\n{rule}");
+        }
+    }
 }
