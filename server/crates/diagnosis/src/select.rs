@@ -313,29 +313,10 @@ impl Problem<'_> {
         budget: Budget,
     ) -> Evaluated {
         let c = &cands[new];
-        let resid = |v: &[f64]| {
-            let mut terms = base.to_vec();
-            terms.push(Term {
-                candidate: new,
-                values: v.to_vec(),
-            });
-            self.residuals(&self.model(cands, &terms))
-        };
+        let resid = |v: &[f64]| self.residuals(&self.model(cands, &added(base, new, v)));
         let f = fit(&c.params, &c.init(), budget, &resid);
-        let mut terms = base.to_vec();
-        terms.push(Term {
-            candidate: new,
-            values: f.values,
-        });
-        let (held, score, per_horizon) = self.held_out(&self.model(cands, &terms));
-        Evaluated {
-            terms,
-            held,
-            score,
-            train_cost: f.cost,
-            evaluations: f.evaluations + 1,
-            per_horizon,
-        }
+        let terms = added(base, new, &f.values);
+        self.evaluate(cands, terms, f.cost, f.evaluations + 1)
     }
 
     /// Fit `new` (a candidate) jointly with the `base` terms, every parameter free,
@@ -347,11 +328,7 @@ impl Problem<'_> {
         new: usize,
         start: &[f64],
     ) -> Evaluated {
-        let mut terms = base.to_vec();
-        terms.push(Term {
-            candidate: new,
-            values: start.to_vec(),
-        });
+        let terms = added(base, new, start);
         let (params, split) = joint_params(cands, &terms);
         let values: Vec<f64> = terms.iter().flat_map(|t| t.values.clone()).collect();
         let resid = |v: &[f64]| self.residuals(&self.model(cands, &split(v)));
@@ -366,15 +343,7 @@ impl Problem<'_> {
             &resid,
         );
         let terms = split(&f.values);
-        let (held, score, per_horizon) = self.held_out(&self.model(cands, &terms));
-        Evaluated {
-            terms,
-            held,
-            score,
-            train_cost: f.cost,
-            evaluations: f.evaluations + 1,
-            per_horizon,
-        }
+        self.evaluate(cands, terms, f.cost, f.evaluations + 1)
     }
 
     /// The screen of a later round: `new` (a candidate) on top of the fixed `base`
@@ -387,14 +356,7 @@ impl Problem<'_> {
         new: usize,
         start: &[f64],
     ) -> (f64, Vec<f64>, usize) {
-        let resid = |v: &[f64]| {
-            let mut terms = base.to_vec();
-            terms.push(Term {
-                candidate: new,
-                values: v.to_vec(),
-            });
-            self.residuals(&self.model(cands, &terms))
-        };
+        let resid = |v: &[f64]| self.residuals(&self.model(cands, &added(base, new, v)));
         let budget = Budget {
             max_iterations: 1,
             scan: false,
@@ -403,6 +365,26 @@ impl Problem<'_> {
         };
         let f = fit(&cands[new].params, start, budget, &resid);
         (f.cost, f.values, f.evaluations)
+    }
+
+    /// `terms` evaluated on the held-out part, with their training cost and the
+    /// replays their fit spent.
+    fn evaluate(
+        &self,
+        cands: &[Candidate],
+        terms: Vec<Term>,
+        train_cost: f64,
+        evaluations: usize,
+    ) -> Evaluated {
+        let (held, score, per_horizon) = self.held_out(&self.model(cands, &terms));
+        Evaluated {
+            terms,
+            held,
+            score,
+            train_cost,
+            evaluations,
+            per_horizon,
+        }
     }
 
     /// Refit all terms' parameters jointly, from their current values.
@@ -640,6 +622,16 @@ pub fn search(
         steps,
         evaluations,
     }
+}
+
+/// The `base` terms with candidate `new` at `values` added.
+fn added(base: &[Term], new: usize, values: &[f64]) -> Vec<Term> {
+    let mut terms = base.to_vec();
+    terms.push(Term {
+        candidate: new,
+        values: values.to_vec(),
+    });
+    terms
 }
 
 /// The parameters of `terms` one after the other, and the map from a vector of
