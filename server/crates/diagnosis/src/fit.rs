@@ -282,7 +282,10 @@ fn descend(
                 r = rn;
                 cost = cn;
                 lambda = (lambda * 0.3).max(1e-7);
-                improved = rel > 1e-4;
+                // Iterating on for a smaller gain moves the parameters by less than
+                // their own uncertainty ("a change of 1e-3 fractionally",
+                // Press et al., *Numerical Recipes*, 3rd ed., sec. 15.5.2).
+                improved = rel > 1e-3;
                 break;
             }
             lambda *= 8.0;

@@ -140,6 +140,9 @@ pub struct Horizon {
     pub parts: Vec<(Signal, [f64; 4])>,
     /// The declared model's training RMS in floor units (signals combined).
     pub nominal_train: f64,
+    /// The declared model's held-out RMS per signal (m, rad), the nuisance fitted
+    /// on the training part.
+    pub nominal_held: Vec<f64>,
     pub stride: usize,
     /// Measurement noise per signal (m, rad): the unit of the raw residuals.
     meas: Vec<f64>,
@@ -246,13 +249,8 @@ impl Horizon {
             if closed {
                 vec![(perturbed[1].clone(), minus_v)]
             } else {
-                let plus_f = predict(
-                    data,
-                    &friction_moved(nominal, TOLERANCES.friction),
-                    method,
-                    0..n,
-                    o,
-                );
+                // The friction's nuisance model is the move up by its tolerance.
+                let plus_f = nuis[1].clone();
                 let minus_f = predict(
                     data,
                     &friction_moved(nominal, -TOLERANCES.friction),
@@ -318,6 +316,7 @@ impl Horizon {
             floors: signals.iter().zip(&meas).map(|(s, m)| (*s, *m)).collect(),
             parts: Vec::new(),
             nominal_train: 0.0,
+            nominal_held: Vec::new(),
             stride,
             meas,
             segs,
@@ -325,6 +324,8 @@ impl Horizon {
         h.measure_floors(data, nominal, &base, &nuis, o);
         let r = h.residuals(data, &base, 0..split, None);
         h.nominal_train = rms(&r);
+        let nu = h.nuisance(data, &base, 0..split);
+        h.nominal_held = h.rms_with(data, &base, split..n, &nu);
         h
     }
 

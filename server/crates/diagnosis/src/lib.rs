@@ -561,7 +561,6 @@ fn horizon_ladder(
 ) -> Vec<report::HorizonFloor> {
     let (hs, split) = horizons::ladder(data, opts.train_fraction.clamp(0.2, 0.9));
     let stride = (split / opts.points_per_signal.max(1)).max(1);
-    let n = data.len();
     let built: Vec<Horizon> = if setup.ladder.is_empty() {
         hs.par_iter()
             .map(|&h| Horizon::new(data, nominal, h, split, stride, setup.opts))
@@ -572,9 +571,7 @@ fn horizon_ladder(
     built
         .par_iter()
         .map(|hz| {
-            let p = predict(data, nominal, hz.method, 0..n, setup.opts);
-            let nu = hz.nuisance(data, &p, 0..split);
-            let e = hz.rms_with(data, &p, split..n, &nu);
+            let e = &hz.nominal_held;
             report::HorizonFloor {
                 horizon_s: round_sig(hz.samples as f64 * data.dt),
                 floor: hz
@@ -586,7 +583,7 @@ fn horizon_ladder(
                     .signals()
                     .iter()
                     .zip(e)
-                    .map(|(s, v)| (s.name().to_string(), round_sig(v)))
+                    .map(|(s, v)| (s.name().to_string(), round_sig(*v)))
                     .collect(),
                 drive: if hz.closed() {
                     "controller"
