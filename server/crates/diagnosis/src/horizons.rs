@@ -228,7 +228,8 @@ impl Horizon {
                 )
             })
             .collect();
-        let nuis: Vec<Prediction> = nuisance_models(data, nominal)
+        let nuis_models = nuisance_models(data, nominal);
+        let nuis: Vec<Prediction> = nuis_models
             .iter()
             .map(|m| predict(data, m, method, 0..n, o))
             .collect();
@@ -249,8 +250,13 @@ impl Horizon {
             if closed {
                 vec![(perturbed[1].clone(), minus_v)]
             } else {
-                // The friction's nuisance model is the move up by its tolerance.
-                let plus_f = nuis[1].clone();
+                // The friction moved up by its tolerance is one of the nuisance
+                // models: its replay is already there.
+                let up = friction_moved(nominal, TOLERANCES.friction);
+                let plus_f = match nuis_models.iter().position(|m| *m == up) {
+                    Some(i) => nuis[i].clone(),
+                    None => predict(data, &up, method, 0..n, o),
+                };
                 let minus_f = predict(
                     data,
                     &friction_moved(nominal, -TOLERANCES.friction),
