@@ -78,8 +78,8 @@ fn main() {
             std::fs::read_to_string(dir.join(format!("{name}.answer.json"))).unwrap_or_default();
         let key: serde_json::Value = serde_json::from_str(&key).unwrap_or_default();
         println!(
-            "== {name} ({wall:.1} s, {:?}) truth {} verdict {:?}",
-            o.method, key["effects"], o.report.verdict
+            "== {name} ({wall:.1} s, {} evals, {:?}) truth {} verdict {:?}",
+            o.evaluations, o.method, key["effects"], o.report.verdict
         );
         for f in &o.report.diagnosis {
             println!(
@@ -91,7 +91,7 @@ fn main() {
             "   fit {:?} -> {:?}",
             o.report.fit.before, o.report.fit.after
         );
-        for (n, p, s) in o.ranking.iter().take(6) {
+        for (n, p, s) in o.ranking.iter() {
             println!("   {s:8.3} {n} {p:?}");
         }
     }

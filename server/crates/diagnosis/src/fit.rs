@@ -47,6 +47,18 @@ pub struct Budget {
     /// Whether to refine the scan's best by parabolic steps along each scanned
     /// parameter: right where the profile is one valley, meaningless across many.
     pub parabolic: bool,
+    /// The points the scan tries.
+    pub grid: Grid,
+}
+
+/// The points a scan tries along a parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Grid {
+    /// A grid over the parameter's box.
+    Box,
+    /// The start, and for a linear parameter the points within two typical
+    /// deviations of neutral ([`NEAR_NEUTRAL`]).
+    Near,
 }
 
 impl Default for Budget {
@@ -56,6 +68,7 @@ impl Default for Budget {
             scan: true,
             extra_starts: EXTRA_STARTS,
             parabolic: false,
+            grid: Grid::Box,
         }
     }
 }
@@ -139,6 +152,43 @@ fn parabolic_vertex(line: &[(f64, f64, Vec<f64>)]) -> Option<f64> {
     (*fb < chord && fresh).then_some(x)
 }
 
+/// Multiples of a parameter's typical deviation from neutral that a [`Grid::Near`]
+/// scan tries. A later round screens each effect on top of those already chosen
+/// from its first-round value, which was fitted to the chosen effect's residual
+/// and can lie outside the effect's own valley; a closed loop through a
+/// stick-slip cart makes that valley narrow (an independent simulator's run with
+/// a 7 ms lag behind a 0.01 rad encoder offset, tests/data/edge/
+/// inverted_lag_offset_e08: first-round lag 4.2 ms, the joint valley at 7 ms).
+/// The first round keeps the box's grid: tried near neutral on a clean
+/// simulated run with 5 cm reversals, a 0.94 force gain matched a few sticks and
+/// took 29 % of the held-out error, a false effect.
+pub const NEAR_NEUTRAL: [f64; 6] = [-2.0, -1.0, -0.5, 0.5, 1.0, 2.0];
+
+/// The points a scan of `p` tries (unit-box coordinates, ascending), `at` the
+/// current one: the box's grid, or `at` and (linear parameters) the points of
+/// [`NEAR_NEUTRAL`] inside the box.
+fn scan_points(p: &Param, grid: Grid, at: f64) -> Vec<f64> {
+    let cell = 1.0 / p.scan.max(1) as f64;
+    let mut z: Vec<f64> = match grid {
+        Grid::Box => (0..p.scan).map(|j| (j as f64 + 0.5) * cell).collect(),
+        Grid::Near => vec![at],
+    };
+    if p.scale == Scale::Linear && grid == Grid::Near {
+        for k in NEAR_NEUTRAL {
+            let v = p.neutral + k * p.typical;
+            let zi = to_z(p, v);
+            // A point within an eighth of the box grid's cell of another adds
+            // nothing but a replay.
+            let fresh = z.iter().all(|q| (q - zi).abs() > 0.125 * cell);
+            if v > p.lo && v < p.hi && fresh {
+                z.push(zi);
+            }
+        }
+    }
+    z.sort_by(f64::total_cmp);
+    z
+}
+
 /// Coarse scans, one parameter after another (each at the best value of the ones
 /// before), from `z`: the best point first, then up to `extra_starts` other local
 /// minima of the first scanned parameter's profile.
@@ -157,10 +207,15 @@ fn scan(
         if p.scan < 2 {
             continue;
         }
-        let profile: Vec<Point> = (0..p.scan)
-            .map(|j| {
+        let profile: Vec<Point> = scan_points(p, budget.grid, z[i])
+            .into_iter()
+            .map(|zi| {
                 let mut zz = z.clone();
-                zz[i] = (j as f64 + 0.5) / p.scan as f64;
+                zz[i] = zi;
+                // The current point is already evaluated.
+                if zz == z {
+                    return (cost, zz, best_r.clone());
+                }
                 let rr = eval(&zz);
                 (sum_sq(&rr), zz, rr)
             })

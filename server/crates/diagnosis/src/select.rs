@@ -6,7 +6,7 @@
 
 use super::candidates::{apply, structural_look_alike, Candidate, Param};
 use super::data::{Data, Signal};
-use super::fit::{fit, Budget, EXTRA_STARTS};
+use super::fit::{fit, Budget, Grid, EXTRA_STARTS};
 use super::horizons::Horizon;
 use super::noise::rms_error;
 use super::replay::{predict, predict_segments, Method, Model, Opts, Prediction};
@@ -347,8 +347,9 @@ impl Problem<'_> {
     }
 
     /// The screen of a later round: `new` (a candidate) on top of the fixed `base`
-    /// terms after one Levenberg-Marquardt step from `start`: its training cost,
-    /// values and replays spent.
+    /// terms after one Levenberg-Marquardt step from the best of `start` and (a
+    /// one-parameter effect) a scan near neutral: its training cost, values and
+    /// replays spent.
     pub fn screen(
         &self,
         cands: &[Candidate],
@@ -357,11 +358,16 @@ impl Problem<'_> {
         start: &[f64],
     ) -> (f64, Vec<f64>, usize) {
         let resid = |v: &[f64]| self.residuals(&self.model(cands, &added(base, new, v)));
+        // A one-parameter effect that a larger one hid was fitted in the first round
+        // to the larger one's residual, and its value there can lie outside its own
+        // valley: it is scanned near neutral too before its step.
+        let one = cands[new].params.len() == 1;
         let budget = Budget {
             max_iterations: 1,
-            scan: false,
+            scan: one,
             extra_starts: 0,
-            parabolic: false,
+            parabolic: one,
+            grid: Grid::Near,
         };
         let f = fit(&cands[new].params, start, budget, &resid);
         (f.cost, f.values, f.evaluations)

@@ -31,7 +31,7 @@ const CASES: [&str; 15] = [
 /// Cases right today (the fits on the refined horizons, the default). The goal is 13
 /// (the edge README's rule); this guards what is reached so far against
 /// regressions and is raised as the diagnosis improves.
-const AT_LEAST: usize = 10;
+const AT_LEAST: usize = 11;
 
 /// Cases right with the fits on the raw 0.25 s shooting (`--raw-shooting`).
 const AT_LEAST_RAW: usize = 7;
