@@ -67,10 +67,25 @@ pub async fn job_json(lab: &Lab, job: &JobRow) -> ApiResult<Value> {
     }))
 }
 
+/// Reads of a job that a start can overtake before one of them is consistent.
+const CONSISTENT_READS: usize = 3;
+
 /// The job's view by id (no access check: callers have done it).
 pub async fn job_value(lab: &Lab, id: i64) -> ApiResult<Option<Value>> {
-    match store::get(&lab.db, id).await? {
-        Some(job) => Ok(Some(job_json(lab, &job).await?)),
-        None => Ok(None),
+    let mut view = None;
+    for _ in 0..CONSISTENT_READS {
+        let Some(job) = store::get(&lab.db, id).await? else {
+            return Ok(None);
+        };
+        let v = job_json(lab, &job).await?;
+        // The row and the queue are two reads: a job that started between them
+        // reads as queued with no place in the queue. Its row has moved on; read
+        // it again rather than show a queued job that is nowhere in the queue.
+        let overtaken = job.status == JobStatus::Queued && v["position"].is_null();
+        view = Some(v);
+        if !overtaken {
+            break;
+        }
     }
+    Ok(view)
 }
