@@ -31,6 +31,15 @@ pub const BEAM: usize = 16;
 /// already chosen, the best of the screen (one step each from its first-round
 /// values): enough for the chosen one and its look-alikes.
 pub const SCREENED: usize = 4;
+/// Fraction of the training cost that the best of a later round's screen must
+/// take off the effects already chosen for the round to go on to its joint fits.
+/// Below it no candidate's step even starts down, and nothing has come of such a
+/// round: on the edge set and the generator's cases, the rounds that added an
+/// effect had screens taking 13-55 % off, the others from 13 % down to none (the
+/// screen's best can be a weak start: a joint fit turned a 13 % screen into an
+/// 86 % held-out drop), and a third round on inverted_lag_offset_e08, a quarter of
+/// its time, screened 5 % worse than the two effects alone.
+pub const SCREEN_GAIN: f64 = 0.02;
 /// Levenberg-Marquardt iterations of a joint fit of a later round.
 pub const JOINT_ITERATIONS: usize = 6;
 /// Candidates within this fraction of the best are a tie the prior breaks.
@@ -491,7 +500,7 @@ pub fn search(
             })
         };
         let mut fits: Vec<Evaluated> = if joint {
-            let mut screened: Vec<(f64, usize, Vec<f64>, usize)> = todo
+            let mut screened: Vec<(f64, usize, Vec<f64>, usize, f64)> = todo
                 .par_iter()
                 .map(|&i| {
                     let start = first_values(i).unwrap_or_else(|| cands[i].init());
@@ -499,15 +508,21 @@ pub fn search(
                     tick();
                     let penalised =
                         cost.sqrt() * (1.0 + PARAMETER_PENALTY * cands[i].params.len() as f64);
-                    (penalised, i, values, evals)
+                    (penalised, i, values, evals, cost)
                 })
                 .collect();
             evaluations += screened.iter().map(|s| s.3).sum::<usize>();
+            let lowest = screened.iter().map(|s| s.4).fold(f64::INFINITY, f64::min);
+            // (A NaN cost, from a diverged replay, is no gain either.)
+            let gains = lowest < current.train_cost * (1.0 - SCREEN_GAIN);
+            if !gains {
+                break;
+            }
             screened.sort_by(|a, b| a.0.total_cmp(&b.0));
             screened.truncate(SCREENED);
             screened
                 .par_iter()
-                .map(|(_, i, v, _)| prob.fit_joint(cands, &base, *i, v))
+                .map(|(_, i, v, _, _)| prob.fit_joint(cands, &base, *i, v))
                 .collect()
         } else {
             todo.par_iter()
