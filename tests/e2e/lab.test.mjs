@@ -475,6 +475,9 @@ test("instructor: create a course, a slot and an assignment, export the gradeboo
   }
 
   await navTo("Rigs");
+  // The timetable's table is on screen until the rigs' replaces it: wait for the
+  // rigs' own column, not for any table row.
+  await page.locator("table thead th", { hasText: "Attached" }).waitFor();
   await page.locator("table tbody tr").first().waitFor();
   // The e2e server's rigs are simulated on the server itself: attached "here".
   const attachedCol = (await page.locator("table thead th").allTextContents()).indexOf("Attached");
