@@ -196,6 +196,26 @@ impl Horizon {
         o: Opts,
         closed: bool,
     ) -> Self {
+        Self::with_basis(
+            data,
+            nominal,
+            (samples, split, stride),
+            o,
+            closed,
+            Basis::Declared,
+        )
+    }
+
+    /// As [`Horizon::with_loop`] (`(samples, split, stride)`), with the nuisance
+    /// `basis`.
+    pub fn with_basis(
+        data: &Data,
+        nominal: &Model,
+        (samples, split, stride): (usize, usize, usize),
+        o: Opts,
+        closed: bool,
+        basis: Basis,
+    ) -> Self {
         let n = data.len();
         let method = Method::Shooting {
             horizon: samples,
@@ -228,7 +248,7 @@ impl Horizon {
                 )
             })
             .collect();
-        let nuis_models = nuisance_models(data, nominal);
+        let nuis_models = nuisance_models(data, nominal, basis);
         let nuis: Vec<Prediction> = nuis_models
             .iter()
             .map(|m| predict(data, m, method, 0..n, o))
@@ -671,11 +691,26 @@ fn friction_moved(nominal: &Model, by: f64) -> Model {
     m
 }
 
+/// The declared parameters the nuisance moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Basis {
+    /// One move per declared parameter ([`nuisance_models`]).
+    Declared,
+    /// Those, and the cart friction's two directions apart and its Coulomb level
+    /// apart from its viscous slope: the tolerances move each coefficient of each
+    /// direction on its own, and what a common move leaves is, to first order,
+    /// these two (the first a constant force while the cart moves, the way a force
+    /// offset acts). Fitting with them takes up marginal effects too (the edge set
+    /// drops from 11 to 8 of 15), so they serve the verdict only (`lib.rs`).
+    SplitFriction,
+}
+
 /// The declared model with each nuisance parameter moved by its tolerance
 /// ([`TOLERANCES`]), one model per parameter: the cart's effective mass, its
 /// friction (every coefficient, both directions), and with a rod its mass, length,
-/// inertia and pivot friction.
-pub fn nuisance_models(data: &Data, nominal: &Model) -> Vec<Model> {
+/// inertia and pivot friction; with [`Basis::SplitFriction`] the friction's two
+/// splits after them.
+pub fn nuisance_models(data: &Data, nominal: &Model, basis: Basis) -> Vec<Model> {
     let t = TOLERANCES;
     let p = &nominal.params;
     let with = |f: &dyn Fn(&mut RigParams)| {
@@ -695,6 +730,26 @@ pub fn nuisance_models(data: &Data, nominal: &Model) -> Vec<Model> {
             q.pendulum_friction_params.coulomb *= 1.0 + t.friction;
             q.pendulum_friction_params.viscous *= 1.0 + t.friction;
             q.k *= 1.0 + t.friction;
+        }));
+    }
+    if basis == Basis::SplitFriction {
+        out.push(with(&|q| {
+            for (fr, k) in [
+                (&mut q.cart_friction_pos, 1.0),
+                (&mut q.cart_friction_neg, -1.0),
+            ] {
+                fr.coulomb *= 1.0 + k * t.friction;
+                fr.breakaway *= 1.0 + k * t.friction;
+                fr.viscous *= 1.0 + k * t.friction;
+            }
+        }));
+        out.push(with(&|q| {
+            for fr in [&mut q.cart_friction_pos, &mut q.cart_friction_neg] {
+                fr.coulomb *= 1.0 + t.friction;
+                fr.breakaway *= 1.0 + t.friction;
+                fr.viscous *= 1.0 - t.friction;
+            }
+            q.b *= 1.0 - t.friction;
         }));
     }
     out

@@ -166,6 +166,10 @@ pub fn diagnose(
     } else {
         sel.nominal.score > opts.significance
     };
+    // Below the significance an effect counts only if it also beats the declared
+    // parameters moved apart within their tolerances, as a real rig's are.
+    let explains = explains
+        && (beyond_noise || beats_split_tolerances(&data, &setup, &prob, &cands, &sel, opts));
     let significant = beyond_noise || explains;
     // Explained only when the corrected model is down near the floor, or leaves no
     // more than a fit's own resolution of the error: a larger remainder is a
@@ -378,6 +382,57 @@ fn named_errors(held: &[(Signal, f64)]) -> BTreeMap<String, f64> {
     held.iter()
         .map(|(s, v)| (s.name().to_string(), round_sig(*v)))
         .collect()
+}
+
+/// Whether the first effect found still takes [`select::SIGNIFICANT_DROP`] of the
+/// held-out error when the nuisance also moves the cart friction's directions and
+/// parts apart ([`horizons::Basis::SplitFriction`]) on the horizons the search
+/// used. The search's own nuisance moves each friction coefficient with the
+/// others, while a rig's tolerances move each on its own: a clean run's friction
+/// off within its tolerance then passes for a force offset, a gain or a Coulomb
+/// friction (the generator's clean runs with nuisance: 1 in 6 called clean with the
+/// search's nuisance). True on a whole-run or raw-shooting replay, which has no
+/// nuisance fit.
+fn beats_split_tolerances(
+    data: &Data,
+    setup: &Setup,
+    prob: &Problem,
+    cands: &[Candidate],
+    sel: &Selection,
+    opts: &Options,
+) -> bool {
+    let Some(first) = sel.steps.first() else {
+        return false;
+    };
+    if prob.horizons.is_empty() {
+        return true;
+    }
+    let (_, split) = horizons::ladder(data, opts.train_fraction.clamp(0.2, 0.9));
+    let split_horizons: Vec<Horizon> = setup
+        .used
+        .par_iter()
+        .map(|&i| {
+            let h = &setup.ladder[i];
+            Horizon::with_basis(
+                data,
+                &prob.nominal,
+                (h.samples, split, h.stride),
+                setup.opts,
+                h.closed(),
+                horizons::Basis::SplitFriction,
+            )
+        })
+        .collect();
+    let model = prob.model(cands, &first.model.terms);
+    let score = |m: &Model| -> f64 {
+        let ss: f64 = split_horizons
+            .iter()
+            .map(|h| select::combined_score(&prob.held_on(h, m), &h.floors).powi(2))
+            .sum();
+        (ss / split_horizons.len().max(1) as f64).sqrt()
+    };
+    let (before, after) = (score(&prob.nominal), score(&model));
+    after <= before * (1.0 - select::SIGNIFICANT_DROP)
 }
 
 /// The horizon the report's errors are shown on: of the horizons the fits compared,
