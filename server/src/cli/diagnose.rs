@@ -57,6 +57,11 @@ pub struct Args {
     /// effects near the detection limit).
     #[arg(long)]
     pub raw_shooting: bool,
+    /// With `--generated`: only these experiment types (repeatable; all by default).
+    #[arg(long = "experiment", value_name = "TYPE", value_parser = [
+        "gantry", "inverted", "cart_only", "free_decay", "cart_forcing", "heavy_axis"
+    ])]
+    pub experiments: Vec<String>,
 }
 
 /// Which generated truths the benchmark scores.
@@ -85,7 +90,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ..Options::default()
     };
     if let Some(n) = args.generated {
-        return benchmark(n, &opts, args.nuisance);
+        return benchmark(n, &opts, args.nuisance, &args.experiments);
     }
     let path = args
         .recording
@@ -145,7 +150,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// The benchmark's generator is test code, left out of a default build.
 #[cfg(not(feature = "generator"))]
-fn benchmark(_n: u64, _opts: &Options, _nuisance: NuisanceMode) -> anyhow::Result<()> {
+fn benchmark(
+    _n: u64,
+    _opts: &Options,
+    _nuisance: NuisanceMode,
+    _experiments: &[String],
+) -> anyhow::Result<()> {
     anyhow::bail!(
         "--generated: this build has no recording generator; build with \
          `cargo build --release -p server --features generator`"
@@ -157,7 +167,16 @@ fn benchmark(_n: u64, _opts: &Options, _nuisance: NuisanceMode) -> anyhow::Resul
 /// replay model itself and with the truth's nuisance; prints a line per case, a
 /// summary per mode and the issue's four criteria.
 #[cfg(feature = "generator")]
-fn benchmark(n: u64, opts: &Options, nuisance: NuisanceMode) -> anyhow::Result<()> {
+fn benchmark(
+    n: u64,
+    opts: &Options,
+    nuisance: NuisanceMode,
+    experiments: &[String],
+) -> anyhow::Result<()> {
+    let kinds: Vec<Kind> = Kind::ALL
+        .into_iter()
+        .filter(|k| experiments.is_empty() || experiments.iter().any(|e| e == k.name()))
+        .collect();
     use generator::{Spec, Summary};
     let modes: &[bool] = match nuisance {
         NuisanceMode::Both => &[false, true],
@@ -168,7 +187,7 @@ fn benchmark(n: u64, opts: &Options, nuisance: NuisanceMode) -> anyhow::Result<(
     for &with in modes {
         println!("== {} nuisance", if with { "with" } else { "without" });
         let mut scores = Vec::new();
-        for kind in Kind::ALL {
+        for &kind in &kinds {
             let mut specs: Vec<Spec> = (0..=2)
                 .map(|effects| Spec {
                     effects,
@@ -216,7 +235,7 @@ fn benchmark(n: u64, opts: &Options, nuisance: NuisanceMode) -> anyhow::Result<(
                 }
             }
         }
-        for kind in Kind::ALL {
+        for &kind in &kinds {
             let of: Vec<_> = scores.iter().filter(|s| s.kind == kind).cloned().collect();
             let right = of
                 .iter()

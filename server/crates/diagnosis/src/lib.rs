@@ -352,8 +352,8 @@ pub fn nominal_model(data: &Data) -> Model {
 }
 
 /// Replay method: the whole-run replay unless the nominal model's replay is itself
-/// too sensitive to quantisation (an unstable or chaotic loop), then multiple
-/// shooting.
+/// too sensitive to quantisation (an unstable or chaotic loop), or replays a
+/// recorded command open loop into a cart, then multiple shooting.
 fn choose_method(
     data: &Data,
     nominal: &Model,
@@ -366,12 +366,19 @@ fn choose_method(
     } else {
         Method::RecordedInput
     };
-    let floors = noise::floors(data, nominal, first, ropts);
-    let chaotic = floors
-        .iter()
-        .any(|(_, f)| f.sensitivity().is_nan() || f.sensitivity() > noise::CHAOTIC);
-    if !chaotic {
-        return (first, floors);
+    // A cart integrates its force twice: replayed open loop over the whole run, a
+    // start-velocity error grows linearly and every stick or breakaway the model
+    // times differently shifts the rest of the run (an independent axis drifted
+    // 0.16 m), while from measured states each segment carries only its own.
+    let forced_open = !closed && data.u.iter().any(|u| u.abs() > 1e-9);
+    if !forced_open {
+        let floors = noise::floors(data, nominal, first, ropts);
+        let chaotic = floors
+            .iter()
+            .any(|(_, f)| f.sensitivity().is_nan() || f.sensitivity() > noise::CHAOTIC);
+        if !chaotic {
+            return (first, floors);
+        }
     }
     let horizon = ((opts.shooting_horizon_s / data.dt).round() as usize).max(10);
     let method = Method::Shooting { horizon, closed };
