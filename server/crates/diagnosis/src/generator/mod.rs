@@ -328,10 +328,15 @@ fn experiment(
                 6.0,
             );
             // Above the breakaway force, fast enough to stay clear of the end stops.
+            // Cosines: from rest, `A cos(w t)` gives the velocity `A sin(w t) / (M w)`,
+            // of zero mean, and the cart swings over `2 A / (M w^2)` (11 cm at 9 N,
+            // 2 Hz); a sine's velocity `A (1 - cos(w t)) / (M w)` has the mean
+            // `A / (M w)` and walked every clean run into an end stop.
+            let cos = std::f64::consts::FRAC_PI_2;
             exp.drive = Drive::OpenLoop(Input::Sines {
                 components: vec![
-                    [rng.gen_range(7.0..9.0), rng.gen_range(2.0..3.0), 0.0],
-                    [rng.gen_range(1.5..3.0), rng.gen_range(4.0..6.0), 0.0],
+                    [rng.gen_range(7.0..9.0), rng.gen_range(2.0..3.0), cos],
+                    [rng.gen_range(1.5..3.0), rng.gen_range(4.0..6.0), cos],
                 ],
             });
             (exp, None)
