@@ -351,9 +351,9 @@ pub fn nominal_model(data: &Data) -> Model {
     }
 }
 
-/// Replay method: the whole-run replay unless the nominal model's replay is itself
-/// too sensitive to quantisation (an unstable or chaotic loop), or replays a
-/// recorded command open loop into a cart, then multiple shooting.
+/// Replay method: the whole-run replay of a closed loop unless the nominal model's
+/// replay is itself too sensitive to quantisation (an unstable or chaotic loop),
+/// and multiple shooting for those and for every open-loop recording.
 fn choose_method(
     data: &Data,
     nominal: &Model,
@@ -366,12 +366,16 @@ fn choose_method(
     } else {
         Method::RecordedInput
     };
-    // A cart integrates its force twice: replayed open loop over the whole run, a
-    // start-velocity error grows linearly and every stick or breakaway the model
-    // times differently shifts the rest of the run (an independent axis drifted
-    // 0.16 m), while from measured states each segment carries only its own.
-    let forced_open = !closed && data.u.iter().any(|u| u.abs() > 1e-9);
-    if !forced_open {
+    // Nothing pulls an open-loop replay back to the recording, as a stable loop's
+    // feedback does: replayed over the whole run, a cart integrates its force twice,
+    // so a start-velocity error grows linearly and every stick or breakaway the
+    // model times differently shifts the rest of the run (an independent axis
+    // drifted 0.16 m); a swinging rod's phase drifts with its inertia and length
+    // off within their tolerances. From estimated states, with the declared
+    // parameters fitted within their tolerances (`horizons`), each segment carries
+    // only its own.
+    let open = !closed;
+    if !open {
         let floors = noise::floors(data, nominal, first, ropts);
         let chaotic = floors
             .iter()

@@ -20,6 +20,12 @@ pub const PARAMETER_PENALTY: f64 = 0.03;
 pub const SIGNIFICANT_DROP: f64 = 0.25;
 /// Candidates within this fraction of the best penalised score are look-alikes.
 pub const LOOK_ALIKE: f64 = 0.10;
+
+/// Held-out score (floors) below which the search stops: the model is down at
+/// the noise, and nothing is left to explain. One floor, not more: a small effect
+/// beside a large one can leave the first alone at 1.1 floors (a free decay's air
+/// drag of 1.9e-4 N m s^2/rad^2 beside a 30 mrad tilt, 0.72 with both).
+pub const AT_FLOOR: f64 = 1.0;
 /// Candidates of a later round on a whole-run replay refitted jointly with the
 /// effects already chosen: all of them (more than the vocabulary holds). Ranked by their lone fits on top of
 /// the chosen effects, the right second effect can rank low: a gain error behind a
@@ -632,7 +638,7 @@ pub fn search(
             alternatives,
         });
         // Down at the noise: nothing left to explain.
-        if current.score < 1.5 {
+        if current.score < AT_FLOOR {
             break;
         }
     }
