@@ -1,6 +1,7 @@
 //! Debugging aid for the diagnosis: one generated case, with its replay method,
 //! noise floors, the nominal held-out score and every candidate's score alone.
-//! `cargo run --release -p diagnosis --example diag_case -- gantry 1001 1`
+//! `cargo run --release -p diagnosis --example diag_case -- gantry 1001 1` (`NUISANCE=1`
+//! for the truth with its nuisance)
 
 use diagnosis::generator::{generate, Kind};
 use diagnosis::{diagnose, Options};
@@ -24,7 +25,16 @@ fn main() {
     }
     let seed: u64 = a.get(2).and_then(|s| s.parse().ok()).unwrap_or(1000);
     let n: usize = a.get(3).and_then(|s| s.parse().ok()).unwrap_or(1);
-    let case = generate(seed, kind, n);
+    // NUISANCE=1: the truth with its nuisance (the benchmark's `--nuisance with`).
+    let case = diagnosis::generator::generate_with(
+        seed,
+        kind,
+        diagnosis::generator::Spec {
+            effects: n,
+            extra: false,
+            nuisance: std::env::var("NUISANCE").is_ok_and(|v| v == "1"),
+        },
+    );
     println!("truth: {:?}", case.effects);
     if let Ok(dir) = std::env::var("DUMP") {
         let _ = std::fs::write(format!("{dir}/case.csv"), case.recording.csv_string());
