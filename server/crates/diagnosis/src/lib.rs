@@ -155,12 +155,19 @@ pub fn diagnose(
         .first()
         .is_some_and(|s| s.model.score < s.score_before)
         && sel.nominal.score > EXPLAINABLE;
+    let spread = if prob.horizons.is_empty() {
+        tolerance_spread(&data, &nominal, method, ropts)
+    } else {
+        Vec::new()
+    };
     let verdict_floors: Vec<(Signal, f64)> = noise::verdict_floors(&data, &nominal, method, ropts)
         .iter()
-        .map(|(s, f)| (*s, f.total()))
+        .enumerate()
+        .map(|(i, (s, f))| (*s, f.total().hypot(spread.get(i).copied().unwrap_or(0.0))))
         .collect();
     // On refined horizons the floor already holds the start states' and declared
-    // parameters' uncertainty; a whole-run or raw-shooting replay has its own.
+    // parameters' uncertainty; a whole-run or raw-shooting replay has its own, the
+    // declared parameters' spread within their tolerances added (`tolerance_spread`).
     let beyond_noise = if prob.horizons.is_empty() {
         select::combined_score(&sel.nominal.held, &verdict_floors) > opts.significance
     } else {
@@ -392,6 +399,40 @@ fn choose_method(
 fn named_errors(held: &[(Signal, f64)]) -> BTreeMap<String, f64> {
     held.iter()
         .map(|(s, v)| (s.name().to_string(), round_sig(*v)))
+        .collect()
+}
+
+/// How far the whole-run replay moves, per signal (RMS, m or rad), when the
+/// declared parameters move within their tolerances, each on its own, in
+/// quadrature: what a rig whose parameters sit anywhere within them may miss by. The
+/// refined horizons fit that nuisance; a whole-run replay does not, so its verdict
+/// counts it in the floor.
+fn tolerance_spread(data: &Data, nominal: &Model, method: Method, o: Opts) -> Vec<f64> {
+    let n = data.len();
+    let base = predict(data, nominal, method, 0..n, o);
+    let moved: Vec<Prediction> =
+        horizons::nuisance_models(data, nominal, horizons::Basis::SplitFriction)
+            .par_iter()
+            .map(|m| predict(data, m, method, 0..n, o))
+            .collect();
+    data.signals()
+        .into_iter()
+        .map(|s| {
+            let a = base.signal(s);
+            let ss: f64 = moved
+                .iter()
+                .map(|p| {
+                    let d: f64 = a
+                        .iter()
+                        .zip(p.signal(s))
+                        .map(|(x, y)| (x - y).powi(2))
+                        .sum();
+                    d / n.max(1) as f64
+                })
+                .filter(|v| v.is_finite())
+                .sum();
+            ss.sqrt()
+        })
         .collect()
 }
 
