@@ -288,18 +288,7 @@ impl Horizon {
             }
         };
         let mut segs = Vec::new();
-        let mut s = 0;
-        let stops = end_stop_contact(data);
-        let kept_any = (0..n).step_by(samples.max(1)).any(|a| {
-            let b = (a + samples).min(n);
-            !stops[a..b].iter().any(|&c| c)
-        });
-        while s < n {
-            let end = (s + samples).min(n).min(if s < split { split } else { n });
-            if kept_any && stops[s..end].iter().any(|&c| c) {
-                s = end;
-                continue;
-            }
+        for (s, end) in clear_of_end_stops(data, segment_bounds(n, samples, split)) {
             let rows: Vec<usize> = (s..end).step_by(stride.max(1)).collect();
             let m = rows.len() * signals.len();
             // Per signal: `meas / sqrt(meas^2 + c^2)`, `c` the RMS over the
@@ -343,7 +332,6 @@ impl Horizon {
                 mg,
                 w,
             });
-            s = end;
         }
         let mut h = Self {
             method,
@@ -700,15 +688,37 @@ fn friction_moved(nominal: &Model, by: f64) -> Model {
     m
 }
 
-/// Samples at which the recorded cart is at an end stop: within two encoder steps
-/// and a millimetre of `track_half_length_m`. The stop is inelastic (`rt_loop`'s
-/// plant): a segment that strikes it has a kink that the linearised start-state
-/// refinement cannot follow, and it tells nothing about the vocabulary's effects,
-/// so the ladder leaves such segments out (unless every segment strikes it).
-fn end_stop_contact(data: &Data) -> Vec<bool> {
+/// The segments `[start, end)` of `samples` each over `n` samples, none across
+/// `split`.
+fn segment_bounds(n: usize, samples: usize, split: usize) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    let mut s = 0;
+    while s < n {
+        let end = (s + samples).min(n).min(if s < split { split } else { n });
+        out.push((s, end));
+        s = end;
+    }
+    out
+}
+
+/// The segments in which the recorded cart stays clear of the end stops (two
+/// encoder steps and a millimetre inside `track_half_length_m`), or all of them if
+/// none does. The stop is inelastic (`rt_loop`'s plant): a segment that strikes it
+/// has a kink that the linearised start-state refinement cannot follow, and it
+/// tells nothing about the vocabulary's effects.
+fn clear_of_end_stops(data: &Data, bounds: Vec<(usize, usize)>) -> Vec<(usize, usize)> {
     let margin = 2.0 * data.encoder_step(Signal::X) + 1e-3;
     let lim = data.params.track_half_length_m - margin;
-    data.x.iter().map(|x| x.abs() >= lim).collect()
+    let clear: Vec<(usize, usize)> = bounds
+        .iter()
+        .copied()
+        .filter(|&(a, b)| !data.x[a..b].iter().any(|x| x.abs() >= lim))
+        .collect();
+    if clear.is_empty() {
+        bounds
+    } else {
+        clear
+    }
 }
 
 /// The declared parameters the nuisance moves.

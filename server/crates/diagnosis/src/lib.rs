@@ -156,7 +156,7 @@ pub fn diagnose(
         .is_some_and(|s| s.model.score < s.score_before)
         && sel.nominal.score > EXPLAINABLE;
     let spread = if prob.horizons.is_empty() {
-        tolerance_spread(&data, &nominal, method, ropts)
+        tolerance_spread(&data, &nominal, &nominal_full, method, ropts)
     } else {
         Vec::new()
     };
@@ -368,11 +368,6 @@ fn choose_method(
     ropts: Opts,
 ) -> (Method, Vec<(Signal, noise::Floor)>) {
     let closed = data.controller.is_some();
-    let first = if closed {
-        Method::ClosedLoop
-    } else {
-        Method::RecordedInput
-    };
     // Nothing pulls an open-loop replay back to the recording, as a stable loop's
     // feedback does: replayed over the whole run, a cart integrates its force twice,
     // so a start-velocity error grows linearly and every stick or breakaway the
@@ -381,14 +376,13 @@ fn choose_method(
     // off within their tolerances. From estimated states, with the declared
     // parameters fitted within their tolerances (`horizons`), each segment carries
     // only its own.
-    let open = !closed;
-    if !open {
-        let floors = noise::floors(data, nominal, first, ropts);
+    if closed {
+        let floors = noise::floors(data, nominal, Method::ClosedLoop, ropts);
         let chaotic = floors
             .iter()
             .any(|(_, f)| f.sensitivity().is_nan() || f.sensitivity() > noise::CHAOTIC);
         if !chaotic {
-            return (first, floors);
+            return (Method::ClosedLoop, floors);
         }
     }
     let horizon = ((opts.shooting_horizon_s / data.dt).round() as usize).max(10);
@@ -403,13 +397,18 @@ fn named_errors(held: &[(Signal, f64)]) -> BTreeMap<String, f64> {
 }
 
 /// How far the whole-run replay moves, per signal (RMS, m or rad), when the
-/// declared parameters move within their tolerances, each on its own, in
-/// quadrature: what a rig whose parameters sit anywhere within them may miss by. The
+/// declared parameters move within their tolerances, each on its own (and the cart
+/// friction's split moves, [`horizons::Basis::SplitFriction`]), in quadrature: what a rig whose parameters sit anywhere within them may miss by. The
 /// refined horizons fit that nuisance; a whole-run replay does not, so its verdict
-/// counts it in the floor.
-fn tolerance_spread(data: &Data, nominal: &Model, method: Method, o: Opts) -> Vec<f64> {
+/// counts it in the floor. `base` is the declared model's replay over the run.
+fn tolerance_spread(
+    data: &Data,
+    nominal: &Model,
+    base: &Prediction,
+    method: Method,
+    o: Opts,
+) -> Vec<f64> {
     let n = data.len();
-    let base = predict(data, nominal, method, 0..n, o);
     let moved: Vec<Prediction> =
         horizons::nuisance_models(data, nominal, horizons::Basis::SplitFriction)
             .par_iter()
