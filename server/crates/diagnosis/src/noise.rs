@@ -26,8 +26,8 @@ pub struct Floor {
     /// Replay sensitivity, RMS.
     pub replay: f64,
     /// Whether the replay sensitivity is part of the floor: it is for short
-    /// predictions from estimated states and for a recorded input through the model,
-    /// whose starting error it measures; a closed loop replayed on the recording's own
+    /// predictions from estimated states, whose starting error it measures; a
+    /// closed loop replayed on the recording's own
     /// encoder grid is compared sample for sample, and there the sensitivity only
     /// decides the replay method.
     pub replay_counts: bool,
@@ -173,10 +173,7 @@ fn probed(
                     step,
                     measurement,
                     replay,
-                    replay_counts: matches!(
-                        method,
-                        Method::Shooting { .. } | Method::RecordedInput
-                    ),
+                    replay_counts: matches!(method, Method::Shooting { .. }),
                 },
             )
         })

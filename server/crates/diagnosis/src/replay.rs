@@ -37,8 +37,6 @@ pub struct Model {
 pub enum Method {
     /// The declared closed loop from the initial state, over the whole run.
     ClosedLoop,
-    /// The recorded command through the model, over the whole run.
-    RecordedInput,
     /// Segments of `horizon` samples, each from the measured state; `closed` runs
     /// the declared controller, otherwise the recorded command drives the model.
     Shooting { horizon: usize, closed: bool },
@@ -50,7 +48,6 @@ impl Method {
             Method::ClosedLoop => {
                 "closed loop re-simulated with the declared controller and reference".into()
             }
-            Method::RecordedInput => "recorded command through the model".into(),
             Method::Shooting { horizon, closed } => format!(
                 "multiple shooting: {:.2} s predictions from the measured states{}",
                 horizon as f64 * dt,
@@ -160,7 +157,6 @@ pub fn predict_segments(
     };
     match method {
         Method::ClosedLoop => run(data, model, 0, range.clone(), true, o, &mut out),
-        Method::RecordedInput => run(data, model, 0, range.clone(), false, o, &mut out),
         Method::Shooting { horizon, closed } => {
             let h = horizon.max(1);
             let mut s = (range.start / h) * h;

@@ -280,7 +280,7 @@ impl Problem<'_> {
         }
         let range = match self.method {
             // A whole-run replay must run through the training part to get there.
-            Method::ClosedLoop | Method::RecordedInput => 0..self.held.end,
+            Method::ClosedLoop => 0..self.held.end,
             Method::Shooting { .. } => self.held.clone(),
         };
         let mut p = predict(self.data, model, self.method, range, self.opts);
