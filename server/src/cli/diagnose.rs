@@ -58,10 +58,20 @@ pub struct Args {
     #[arg(long)]
     pub raw_shooting: bool,
     /// With `--generated`: only these experiment types (repeatable; all by default).
-    #[arg(long = "experiment", value_name = "TYPE", value_parser = [
-        "gantry", "inverted", "cart_only", "free_decay", "cart_forcing", "heavy_axis"
-    ])]
+    #[arg(long = "experiment", value_name = "TYPE", value_parser = experiment_types())]
     pub experiments: Vec<String>,
+}
+
+/// The generator's experiment types, named as it names them.
+#[cfg(feature = "generator")]
+fn experiment_types() -> clap::builder::PossibleValuesParser {
+    clap::builder::PossibleValuesParser::new(Kind::ALL.map(Kind::name))
+}
+
+/// Without the generator there are no types to list; `--generated` says why.
+#[cfg(not(feature = "generator"))]
+fn experiment_types() -> clap::builder::NonEmptyStringValueParser {
+    clap::builder::NonEmptyStringValueParser::new()
 }
 
 /// Which generated truths the benchmark scores.

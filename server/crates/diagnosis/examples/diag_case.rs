@@ -133,6 +133,85 @@ fn truth_score(case: &diagnosis::generator::Case) {
     println!("truth: held-out {held:.3}, train cost {cost:.1} (nominal {ncost:.1})");
 }
 
+/// Per horizon of the problem: the held-out RMS of the declared and the true model
+/// with the nuisance fitted on the training part (as the search scores), at zero,
+/// and fitted on the held-out part; the fitted nuisances (tolerance units); and
+/// each segment's RMS (`SEGS=1`; `TRACE_AT=t` also prints the refined replays'
+/// errors over the segment starting at `t` s).
+fn segments(
+    data: &diagnosis::data::Data,
+    setup: &diagnosis::Setup,
+    prob: &diagnosis::select::Problem,
+    nominal: &diagnosis::replay::Model,
+    truth: &diagnosis::replay::Model,
+) {
+    use diagnosis::replay::predict;
+    let trace_at: Option<f64> = std::env::var("TRACE_AT").ok().and_then(|v| v.parse().ok());
+    for h in &prob.horizons {
+        let (pn, pt) = (
+            predict(data, nominal, h.method, 0..data.len(), setup.opts),
+            predict(data, truth, h.method, 0..data.len(), setup.opts),
+        );
+        let (train, held) = (prob.train.clone(), prob.held.clone());
+        println!("horizon {} closed {}", h.samples, h.closed());
+        for (name, p) in [("nominal", &pn), ("truth", &pt)] {
+            let nu_train = h.nuisance(data, p, train.clone());
+            let nu_held = h.nuisance(data, p, held.clone());
+            let zero = nalgebra::DVector::<f64>::zeros(nu_train.len());
+            let e = |nu: &nalgebra::DVector<f64>| -> String {
+                h.rms_with(data, p, held.clone(), nu)
+                    .iter()
+                    .map(|v| format!("{v:.2e}"))
+                    .collect::<Vec<_>>()
+                    .join("/")
+            };
+            println!(
+                "   {name:<8} held x/theta: nu=train {} nu=0 {} nu=held {}",
+                e(&nu_train),
+                e(&zero),
+                e(&nu_held)
+            );
+            println!(
+                "   {name:<8} nu train {:.2?} held {:.2?}",
+                nu_train.as_slice(),
+                nu_held.as_slice()
+            );
+        }
+        if let Some(at) = trace_at {
+            let (rn, rt) = (h.refined(data, &pn), h.refined(data, &pt));
+            let k0 = (at / data.dt) as usize;
+            let end = (k0 + h.samples).min(data.len());
+            for k in (k0..end).step_by((h.samples / 40).max(1)) {
+                println!(
+                    "    t {:.3} x {:.3e} nominal {:+.1e} truth {:+.1e} u {:.3}",
+                    k as f64 * data.dt,
+                    data.x[k],
+                    rn[0][k] - data.x[k],
+                    rt[0][k] - data.x[k],
+                    data.u[k]
+                );
+            }
+        }
+        let nu_n = h.nuisance(data, &pn, train.clone());
+        let nu_t = h.nuisance(data, &pt, train.clone());
+        for st in h.starts() {
+            let r = st..(st + h.samples).min(data.len());
+            let a = h.rms_with(data, &pn, r.clone(), &nu_n);
+            let b = h.rms_with(data, &pt, r, &nu_t);
+            let at = |v: &[f64], i: usize| v.get(i).copied().unwrap_or(0.0);
+            println!(
+                "  seg {:6.2} s nominal x {:.2e} th {:.2e}  truth x {:.2e} th {:.2e} {}",
+                st as f64 * data.dt,
+                at(&a, 0),
+                at(&a, 1),
+                at(&b, 0),
+                at(&b, 1),
+                if st >= held.start { "held" } else { "" }
+            );
+        }
+    }
+}
+
 /// A recording on disk (REC.csv with REC.json, and REC.answer.json when there is
 /// one): every horizon of the ladder with its floor's parts, the declared model's
 /// and (with an answer) the true model's held-out score on it.
@@ -175,6 +254,9 @@ fn file(path: &str) {
         );
         show("nominal", &nominal);
         show("truth", &true_model);
+        if std::env::var("SEGS").is_ok() {
+            segments(&data, &setup, &prob, &nominal, &true_model);
+        }
         if let Ok(sweep) = std::env::var("SWEEP") {
             // SWEEP=effect:param:v1,v2,...
             let parts: Vec<&str> = sweep.split(':').collect();

@@ -175,8 +175,8 @@ pub fn diagnose(
     };
     // Below the significance an effect counts only if it also beats the declared
     // parameters moved apart within their tolerances, as a real rig's are.
-    let explains = explains
-        && (beyond_noise || beats_split_tolerances(&data, &setup, &prob, &cands, &sel, opts));
+    let explains =
+        explains && (beyond_noise || beats_split_tolerances(&data, &setup, &prob, &cands, &sel));
     let significant = beyond_noise || explains;
     // Explained only when the corrected model is down near the floor, or leaves no
     // more than a fit's own resolution of the error: a larger remainder is a
@@ -276,6 +276,9 @@ pub struct Setup {
     pub ladder: Vec<Horizon>,
     /// The ladder's horizons the fits and comparisons use (indices).
     pub used: Vec<usize>,
+    /// The ladder's horizon lengths (samples) and its training split, a multiple
+    /// of the longest (`horizons::ladder`), whether the ladder is built or not.
+    pub rungs: (Vec<usize>, usize),
 }
 
 impl Setup {
@@ -302,9 +305,10 @@ impl Setup {
             stride: (split / opts.points_per_signal.max(1)).max(1),
             ladder: Vec::new(),
             used: Vec::new(),
+            rungs: horizons::ladder(data, fraction),
         };
         if opts.refined_horizons && matches!(method, Method::Shooting { .. }) {
-            let (hs, split) = horizons::ladder(data, fraction);
+            let (hs, split) = setup.rungs.clone();
             let stride = (split / opts.points_per_signal.max(1)).max(1);
             // In a closed loop the controller answers a plant's mismatch and hides
             // much of it; the recorded command replayed open loop over the same
@@ -450,7 +454,6 @@ fn beats_split_tolerances(
     prob: &Problem,
     cands: &[Candidate],
     sel: &Selection,
-    opts: &Options,
 ) -> bool {
     let Some(first) = sel.steps.first() else {
         return false;
@@ -458,7 +461,7 @@ fn beats_split_tolerances(
     if prob.horizons.is_empty() {
         return true;
     }
-    let (_, split) = horizons::ladder(data, opts.train_fraction.clamp(0.2, 0.9));
+    let split = setup.rungs.1;
     let split_horizons: Vec<Horizon> = setup
         .used
         .par_iter()
@@ -665,11 +668,11 @@ fn horizon_ladder(
     setup: &Setup,
     opts: &Options,
 ) -> Vec<report::HorizonFloor> {
-    let (hs, split) = horizons::ladder(data, opts.train_fraction.clamp(0.2, 0.9));
+    let (hs, split) = &setup.rungs;
     let stride = (split / opts.points_per_signal.max(1)).max(1);
     let built: Vec<Horizon> = if setup.ladder.is_empty() {
         hs.par_iter()
-            .map(|&h| Horizon::new(data, nominal, h, split, stride, setup.opts))
+            .map(|&h| Horizon::new(data, nominal, h, *split, stride, setup.opts))
             .collect()
     } else {
         setup.ladder.clone()
