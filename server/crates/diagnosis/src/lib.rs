@@ -402,9 +402,10 @@ fn named_errors(held: &[(Signal, f64)]) -> BTreeMap<String, f64> {
 
 /// How far the whole-run replay moves, per signal (RMS, m or rad), when the
 /// declared parameters move within their tolerances, each on its own (and the cart
-/// friction's split moves, [`horizons::Basis::SplitFriction`]), in quadrature: what a rig whose parameters sit anywhere within them may miss by. The
-/// refined horizons fit that nuisance; a whole-run replay does not, so its verdict
-/// counts it in the floor. `base` is the declared model's replay over the run.
+/// friction's split moves, [`horizons::Basis::SplitFriction`]), in quadrature: what
+/// a rig whose parameters sit anywhere within them may miss by. The refined
+/// horizons fit that nuisance; a whole-run replay does not, so its verdict counts
+/// it in the floor. `base` is the declared model's replay over the run.
 fn tolerance_spread(
     data: &Data,
     nominal: &Model,
@@ -421,17 +422,9 @@ fn tolerance_spread(
     data.signals()
         .into_iter()
         .map(|s| {
-            let a = base.signal(s);
             let ss: f64 = moved
                 .iter()
-                .map(|p| {
-                    let d: f64 = a
-                        .iter()
-                        .zip(p.signal(s))
-                        .map(|(x, y)| (x - y).powi(2))
-                        .sum();
-                    d / n.max(1) as f64
-                })
+                .map(|p| noise::rms_difference(base, p, s).powi(2))
                 .filter(|v| v.is_finite())
                 .sum();
             ss.sqrt()

@@ -140,6 +140,14 @@ pub fn verdict_floors(
     }
 }
 
+/// RMS (m or rad) of the difference of two replays of signal `s` over the samples
+/// they share.
+pub fn rms_difference(a: &Prediction, b: &Prediction, s: Signal) -> f64 {
+    let (p, q) = (a.signal(s), b.signal(s));
+    let d: f64 = p.iter().zip(q).map(|(x, y)| (x - y).powi(2)).sum();
+    (d / p.len().min(q.len()).max(1) as f64).sqrt()
+}
+
 fn probed(
     data: &Data,
     nominal: &Model,
@@ -157,13 +165,7 @@ fn probed(
             let step = data.encoder_step(s);
             let measurement = ((step * step) / 12.0 + white_noise(y).powi(2)).sqrt();
             let replay = if a.finite && b.finite {
-                let d: f64 = a
-                    .signal(s)
-                    .iter()
-                    .zip(b.signal(s))
-                    .map(|(p, q)| (p - q).powi(2))
-                    .sum();
-                (d / n as f64).sqrt()
+                rms_difference(&a, &b, s)
             } else {
                 f64::INFINITY
             };
