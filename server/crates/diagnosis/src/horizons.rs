@@ -72,6 +72,45 @@ fn sensitivities(
     j
 }
 
+/// The rows of `moved - base` as a raw residual is (weighted, measurement units;
+/// 1e6 where not finite, so that a probe that diverged shows).
+fn moved_rows(
+    base: &Prediction,
+    moved: &Prediction,
+    signals: &[Signal],
+    rows: &[usize],
+    w: &[f64],
+    meas: &[f64],
+) -> DVector<f64> {
+    let m = rows.len();
+    let mut r = DVector::<f64>::zeros(m * signals.len());
+    for (si, &sg) in signals.iter().enumerate() {
+        let (a, b) = (base.signal(sg), moved.signal(sg));
+        for (ri, &k) in rows.iter().enumerate() {
+            let d = w[si * m + ri] * (b[k - moved.start] - a[k - base.start]) / meas[si];
+            r[si * m + ri] = if d.is_finite() { d } else { 1e6 };
+        }
+    }
+    r
+}
+
+/// The floor's replays of the declared model beside the nuisance moves: the start
+/// states one standard error off, and the integrator [`FINER`] times finer.
+fn floor_probes(data: &Data, nominal: &Model, method: Method, o: Opts) -> (Prediction, Prediction) {
+    let n = data.len();
+    let probe = |po: Opts| predict(data, nominal, method, 0..n, po);
+    let start = probe(Opts {
+        state_perturbation: 1.0,
+        position_perturbation: 1.0,
+        ..o
+    });
+    let fine = probe(Opts {
+        substeps: o.substeps * FINER,
+        ..o
+    });
+    (start, fine)
+}
+
 /// The ladder of horizons (s).
 pub const LADDER_S: [f64; 6] = [0.125, 0.25, 0.5, 1.0, 2.0, 4.0];
 
@@ -125,6 +164,10 @@ struct Segment {
     /// segment's own floor, its replay's departure from linearity added (see the
     /// module's text).
     w: Vec<f64>,
+    /// The floor's probes on the rows, as the raw residuals are (weighted, in
+    /// measurement units; 1e6 where not finite): the start states one standard
+    /// error off, the finer integrator, then each nuisance move.
+    probes: Vec<DVector<f64>>,
 }
 
 /// One horizon of the ladder.
@@ -144,6 +187,8 @@ pub struct Horizon {
     /// on the training part.
     pub nominal_held: Vec<f64>,
     pub stride: usize,
+    /// End of the training part (sample index).
+    split: usize,
     /// Measurement noise per signal (m, rad): the unit of the raw residuals.
     meas: Vec<f64>,
     segs: Vec<Segment>,
@@ -287,6 +332,7 @@ impl Horizon {
                 vec![(perturbed[1].clone(), minus_v), (plus_f, minus_f)]
             }
         };
+        let (start, fine) = floor_probes(data, nominal, method, o);
         let mut segs = Vec::new();
         for (s, end) in clear_of_end_stops(data, segment_bounds(n, samples, split)) {
             let rows: Vec<usize> = (s..end).step_by(stride.max(1)).collect();
@@ -322,6 +368,11 @@ impl Horizon {
             let g = sensitivities(&base, &nuis, &signals, &rows, &w, &meas);
             let pg = &g - &j * (&k * &g);
             let mg = pg * sc;
+            let probes = [&start, &fine]
+                .into_iter()
+                .chain(&nuis)
+                .map(|p| moved_rows(&base, p, &signals, &rows, &w, &meas))
+                .collect();
             segs.push(Segment {
                 start: s,
                 end,
@@ -331,6 +382,7 @@ impl Horizon {
                 g,
                 mg,
                 w,
+                probes,
             });
         }
         let mut h = Self {
@@ -341,15 +393,57 @@ impl Horizon {
             nominal_train: 0.0,
             nominal_held: Vec::new(),
             stride,
+            split,
             meas,
             segs,
         };
-        h.measure_floors(data, nominal, &base, &nuis, o);
-        let r = h.residuals(data, &base, 0..split, None);
-        h.nominal_train = rms(&r);
-        let nu = h.nuisance(data, &base, 0..split);
-        h.nominal_held = h.rms_with(data, &base, split..n, &nu);
+        h.measure_floors(data);
+        h.measure_nominal(data, &base);
         h
+    }
+
+    /// This horizon with the nuisance widened to `basis`, whose first moves are the
+    /// ones it was built with: only the added moves are replayed (and the declared
+    /// model once more), the start-state refinement, the weights and the floor's
+    /// other probes are this horizon's. The same as [`Horizon::with_basis`] with
+    /// `basis`, for a sixth of its replays.
+    pub fn widened(&self, data: &Data, nominal: &Model, o: Opts, basis: Basis) -> Self {
+        let n = data.len();
+        let signals = data.signals();
+        let have = self.segs.first().map_or(0, |s| s.g.ncols());
+        let base = predict(data, nominal, self.method, 0..n, o);
+        let added: Vec<Prediction> = nuisance_models(data, nominal, basis)
+            .iter()
+            .skip(have)
+            .map(|m| predict(data, m, self.method, 0..n, o))
+            .collect();
+        let mut h = self.clone();
+        let sc = self.stride.max(1) as f64;
+        for seg in &mut h.segs {
+            let more = sensitivities(&base, &added, &signals, &seg.rows, &seg.w, &h.meas);
+            let mut g = DMatrix::<f64>::zeros(seg.g.nrows(), have + added.len());
+            g.columns_mut(0, have).copy_from(&seg.g);
+            g.columns_mut(have, added.len()).copy_from(&more);
+            seg.mg = (&g - &seg.j * (&seg.k * &g)) * sc;
+            seg.g = g;
+            for p in &added {
+                let probe = moved_rows(&base, p, &signals, &seg.rows, &seg.w, &h.meas);
+                seg.probes.push(probe);
+            }
+        }
+        h.measure_floors(data);
+        h.measure_nominal(data, &base);
+        h
+    }
+
+    /// The declared model's training and held-out scores (the nuisance fitted on
+    /// the training part), from its replay `base`.
+    fn measure_nominal(&mut self, data: &Data, base: &Prediction) {
+        let (split, n) = (self.split, data.len());
+        let r = self.residuals(data, base, 0..split, None);
+        self.nominal_train = rms(&r);
+        let nu = self.nuisance(data, base, 0..split);
+        self.nominal_held = self.rms_with(data, base, split..n, &nu);
     }
 
     /// The floor: measurement noise, and how far the refined replay of the
@@ -357,42 +451,19 @@ impl Horizon {
     /// components at once, alternating in sign from segment to segment as the
     /// replay's probe does), with each declared parameter at its tolerance (what the
     /// nuisance fit leaves of it, in quadrature over the parameters), and with a
-    /// finer integrator.
-    fn measure_floors(
-        &mut self,
-        data: &Data,
-        nominal: &Model,
-        base: &Prediction,
-        nuis: &[Prediction],
-        o: Opts,
-    ) {
-        let n = data.len();
-        let probe = |m: &Model, po: Opts| predict(data, m, self.method, 0..n, po);
-        let start = probe(
-            nominal,
-            Opts {
-                state_perturbation: 1.0,
-                position_perturbation: 1.0,
-                ..o
-            },
-        );
-        let fine = probe(
-            nominal,
-            Opts {
-                substeps: o.substeps * FINER,
-                ..o
-            },
-        );
+    /// finer integrator (the segments' `probes`).
+    fn measure_floors(&mut self, data: &Data) {
         let signals = data.signals();
-        let diff = |p: &Prediction| -> Vec<f64> {
-            let d = self.projected_difference(data, base, p);
+        let probes = self.segs.first().map_or(0, |s| s.probes.len());
+        let diff = |i: usize| -> Vec<f64> {
+            let d = self.projected_difference(signals.len(), i);
             d.iter().zip(&self.meas).map(|(d, m)| d * m).collect()
         };
-        let ds = diff(&start);
-        let di = diff(&fine);
+        let ds = diff(0);
+        let di = diff(1);
         let mut par = vec![0.0; signals.len()];
-        for p in nuis {
-            for (acc, d) in par.iter_mut().zip(diff(p)) {
+        for i in 2..probes {
+            for (acc, d) in par.iter_mut().zip(diff(i)) {
                 *acc += d * d;
             }
         }
@@ -408,30 +479,13 @@ impl Horizon {
             .collect();
     }
 
-    /// RMS per signal (measurement units) of the projected difference of two
-    /// predictions over the whole run, start states and nuisance fitted to it.
-    fn projected_difference(&self, data: &Data, a: &Prediction, b: &Prediction) -> Vec<f64> {
-        let signals = data.signals();
-        let raws: Vec<DVector<f64>> = self
-            .segs
-            .iter()
-            .map(|seg| {
-                let m = seg.rows.len();
-                let mut r = DVector::<f64>::zeros(m * signals.len());
-                for (si, &sg) in signals.iter().enumerate() {
-                    for (ri, &k) in seg.rows.iter().enumerate() {
-                        let d = seg.w[si * m + ri]
-                            * (b.signal(sg)[k - b.start] - a.signal(sg)[k - a.start])
-                            / self.meas[si];
-                        r[si * m + ri] = if d.is_finite() { d } else { 1e6 };
-                    }
-                }
-                r
-            })
-            .collect();
+    /// RMS per signal (measurement units) of the segments' probe `i` over the whole
+    /// run, start states and nuisance fitted to it.
+    fn projected_difference(&self, signals: usize, i: usize) -> Vec<f64> {
+        let raws: Vec<DVector<f64>> = self.segs.iter().map(|seg| seg.probes[i].clone()).collect();
         let all: Vec<usize> = (0..self.segs.len()).collect();
         let nu = self.nuisance_of(&all, &raws);
-        let mut ss = vec![0.0; signals.len()];
+        let mut ss = vec![0.0; signals];
         let mut cnt = 0usize;
         for (seg, r) in self.segs.iter().zip(raws) {
             let m = seg.rows.len();

@@ -173,10 +173,27 @@ pub fn diagnose(
     } else {
         sel.nominal.score > opts.significance
     };
-    // Below the significance an effect counts only if it also beats the declared
-    // parameters moved apart within their tolerances, as a real rig's are.
-    let explains =
-        explains && (beyond_noise || beats_split_tolerances(&data, &setup, &prob, &cands, &sel));
+    // On refined horizons the declared parameters are also moved apart within their
+    // tolerances, as a real rig's are: the declared model's miss is beyond the noise
+    // only if it still is with them (a clean run whose positive-direction Coulomb
+    // friction is 8 % high, its tolerance, misses by 9.5 floors with the search's
+    // nuisance and by 0.5 with them), and below the significance an effect counts
+    // only if it takes [`select::SIGNIFICANT_DROP`] of the held-out error with them.
+    let moved_apart = (!prob.horizons.is_empty() && (beyond_noise || explains))
+        .then(|| split_horizons(&data, &setup, &prob.nominal));
+    let split_nominal = moved_apart
+        .as_deref()
+        .map(|hs| score_on(&prob, hs, &prob.nominal));
+    let beyond_noise = beyond_noise && split_nominal.is_none_or(|s| s > opts.significance);
+    let explains = explains
+        && (beyond_noise
+            || match (moved_apart.as_deref(), split_nominal, sel.steps.first()) {
+                (Some(hs), Some(before), Some(first)) => {
+                    let model = prob.model(&cands, &first.model.terms);
+                    score_on(&prob, hs, &model) <= before * (1.0 - select::SIGNIFICANT_DROP)
+                }
+                _ => moved_apart.is_none(),
+            });
     let significant = beyond_noise || explains;
     // Explained only when the corrected model is down near the floor, or leaves no
     // more than a fit's own resolution of the error: a larger remainder is a
@@ -432,54 +449,30 @@ fn tolerance_spread(
         .collect()
 }
 
-/// Whether the first effect found still takes [`select::SIGNIFICANT_DROP`] of the
-/// held-out error when the nuisance also moves the cart friction's directions and
-/// parts apart ([`horizons::Basis::SplitFriction`]) on the horizons the search
-/// used. The search's own nuisance moves each friction coefficient with the
-/// others, while a rig's tolerances move each on its own: a clean run's friction
-/// off within its tolerance then passes for a force offset, a gain or a Coulomb
-/// friction (the generator's clean runs with nuisance: 1 in 6 called clean with the
-/// search's nuisance). True on a whole-run or raw-shooting replay, which has no
-/// nuisance fit.
-fn beats_split_tolerances(
-    data: &Data,
-    setup: &Setup,
-    prob: &Problem,
-    cands: &[Candidate],
-    sel: &Selection,
-) -> bool {
-    let Some(first) = sel.steps.first() else {
-        return false;
-    };
-    if prob.horizons.is_empty() {
-        return true;
-    }
-    let split = setup.rungs.1;
-    let split_horizons: Vec<Horizon> = setup
+/// The search's used horizons again, the nuisance also moving the cart friction's
+/// directions and parts apart ([`horizons::Basis::SplitFriction`]). The search's
+/// own nuisance moves each friction coefficient with the others, while a rig's
+/// tolerances move each on its own: a clean run's friction off within its
+/// tolerance then passes for a force offset, a gain or a Coulomb friction (the
+/// generator's clean runs with nuisance: 1 in 6 called clean with the search's
+/// nuisance).
+fn split_horizons(data: &Data, setup: &Setup, nominal: &Model) -> Vec<Horizon> {
+    setup
         .used
         .par_iter()
         .map(|&i| {
-            let h = &setup.ladder[i];
-            Horizon::with_basis(
-                data,
-                &prob.nominal,
-                (h.samples, split, h.stride),
-                setup.opts,
-                h.closed(),
-                horizons::Basis::SplitFriction,
-            )
+            setup.ladder[i].widened(data, nominal, setup.opts, horizons::Basis::SplitFriction)
         })
-        .collect();
-    let model = prob.model(cands, &first.model.terms);
-    let score = |m: &Model| -> f64 {
-        let ss: f64 = split_horizons
-            .iter()
-            .map(|h| select::combined_score(&prob.held_on(h, m), &h.floors).powi(2))
-            .sum();
-        (ss / split_horizons.len().max(1) as f64).sqrt()
-    };
-    let (before, after) = (score(&prob.nominal), score(&model));
-    after <= before * (1.0 - select::SIGNIFICANT_DROP)
+        .collect()
+}
+
+/// A model's held-out score (floors, RMS over the horizons) on `horizons`.
+fn score_on(prob: &Problem, horizons: &[Horizon], model: &Model) -> f64 {
+    let ss: f64 = horizons
+        .iter()
+        .map(|h| select::combined_score(&prob.held_on(h, model), &h.floors).powi(2))
+        .sum();
+    (ss / horizons.len().max(1) as f64).sqrt()
 }
 
 /// The horizon the report's errors are shown on: of the horizons the fits compared,

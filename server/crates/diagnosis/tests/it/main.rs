@@ -4,6 +4,7 @@
 mod cart_axis;
 mod edge;
 mod generator;
+mod horizons;
 mod identify;
 mod input;
 mod other_rig;
