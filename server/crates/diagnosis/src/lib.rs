@@ -33,6 +33,7 @@ use candidates::{separating_experiment, Candidate};
 use data::{Data, DataError, Signal};
 use horizons::Horizon;
 use locate::Window;
+use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 use replay::{predict, Method, Model, Opts, Prediction};
 use report::{round_sig, Alternative, Finding, Fit, Report, Verdict};
@@ -155,8 +156,13 @@ pub fn diagnose(
         .first()
         .is_some_and(|s| s.model.score < s.score_before)
         && sel.nominal.score > EXPLAINABLE;
+    let moves = if prob.horizons.is_empty() {
+        tolerance_moves(&data, &nominal, method, ropts)
+    } else {
+        Vec::new()
+    };
     let spread = if prob.horizons.is_empty() {
-        tolerance_spread(&data, &nominal, &nominal_full, method, ropts)
+        tolerance_spread(&data, &nominal_full, &moves)
     } else {
         Vec::new()
     };
@@ -194,6 +200,20 @@ pub fn diagnose(
                 }
                 _ => moved_apart.is_none(),
             });
+    // A whole-run or raw-shooting replay fits no nuisance: below the significance
+    // its first effect must take the same drop off the held-out error once the
+    // declared parameters are fitted within their tolerances (a clean cart alone
+    // whose mass is 1.6 % off, within its 2 %, was taken for a mass error).
+    let explains = explains
+        && (beyond_noise
+            || !prob.horizons.is_empty()
+            || sel.steps.first().is_some_and(|first| {
+                let model = prob.model(&cands, &first.model.terms);
+                let p = predict(&data, &model, method, 0..n, ropts);
+                let before = within_tolerances(&prob, &nominal_full, &nominal_full, &moves);
+                let after = within_tolerances(&prob, &p, &nominal_full, &moves);
+                after <= before * (1.0 - select::SIGNIFICANT_DROP)
+            }));
     let significant = beyond_noise || explains;
     // Explained only when the corrected model is down near the floor, or leaves no
     // more than a fit's own resolution of the error: a larger remainder is a
@@ -417,25 +437,23 @@ fn named_errors(held: &[(Signal, f64)]) -> BTreeMap<String, f64> {
         .collect()
 }
 
-/// How far the whole-run replay moves, per signal (RMS, m or rad), when the
-/// declared parameters move within their tolerances, each on its own (and the cart
-/// friction's split moves, [`horizons::Basis::SplitFriction`]), in quadrature: what
-/// a rig whose parameters sit anywhere within them may miss by. The refined
-/// horizons fit that nuisance; a whole-run replay does not, so its verdict counts
-/// it in the floor. `base` is the declared model's replay over the run.
-fn tolerance_spread(
-    data: &Data,
-    nominal: &Model,
-    base: &Prediction,
-    method: Method,
-    o: Opts,
-) -> Vec<f64> {
+/// The declared model's replays over the run with each declared parameter moved
+/// by its tolerance on its own (and the cart friction's split moves,
+/// [`horizons::Basis::SplitFriction`]).
+fn tolerance_moves(data: &Data, nominal: &Model, method: Method, o: Opts) -> Vec<Prediction> {
     let n = data.len();
-    let moved: Vec<Prediction> =
-        horizons::nuisance_models(data, nominal, horizons::Basis::SplitFriction)
-            .par_iter()
-            .map(|m| predict(data, m, method, 0..n, o))
-            .collect();
+    horizons::nuisance_models(data, nominal, horizons::Basis::SplitFriction)
+        .par_iter()
+        .map(|m| predict(data, m, method, 0..n, o))
+        .collect()
+}
+
+/// How far the whole-run replay `base` moves, per signal (RMS, m or rad), with the
+/// declared parameters moved within their tolerances (`moved`, from
+/// [`tolerance_moves`]), in quadrature: what a rig whose parameters sit anywhere
+/// within them may miss by. The refined horizons fit that nuisance; a whole-run
+/// replay does not, so its verdict counts it in the floor.
+fn tolerance_spread(data: &Data, base: &Prediction, moved: &[Prediction]) -> Vec<f64> {
     data.signals()
         .into_iter()
         .map(|s| {
@@ -447,6 +465,73 @@ fn tolerance_spread(
             ss.sqrt()
         })
         .collect()
+}
+
+/// The held-out score (floors) of the replay `p` over the run once the declared
+/// parameters are fitted within their tolerances on the training part: each move
+/// of [`tolerance_moves`] linearised about the declared replay `base`
+/// (`p + sum_i nu_i (moved_i - base)`), `nu` the least-squares fit over the
+/// training samples inside the box `|nu_i| <= 1` (the tolerance is a bound, not a
+/// deviation: a rig's parameters lie anywhere within it), by projected
+/// coordinate descent (Gauss-Seidel with each step clamped to the box; Bertsekas,
+/// *Nonlinear Programming*, 2nd ed., sec. 2.3).
+fn within_tolerances(
+    prob: &Problem,
+    p: &Prediction,
+    base: &Prediction,
+    moved: &[Prediction],
+) -> f64 {
+    let data = prob.data;
+    let g = moved.len();
+    let stride = prob.stride.max(1);
+    let column = |k: usize, s: Signal, f: f64| -> Option<(f64, Vec<f64>)> {
+        let r = (p.signal(s).get(k)? - data.signal(s)[k]) / f;
+        let cols: Vec<f64> = moved
+            .iter()
+            .map(|m| Some((m.signal(s).get(k)? - base.signal(s).get(k)?) / f))
+            .collect::<Option<_>>()?;
+        (r.is_finite() && cols.iter().all(|v| v.is_finite())).then_some((r, cols))
+    };
+    let mut a = DMatrix::<f64>::zeros(g, g);
+    let mut b = DVector::<f64>::zeros(g);
+    for &(s, f) in &prob.floors {
+        for k in prob.train.clone().step_by(stride) {
+            let Some((r, c)) = column(k, s, f) else {
+                continue;
+            };
+            let c = DVector::from_vec(c);
+            a += &c * c.transpose();
+            b += &c * r;
+        }
+    }
+    let mut nu = DVector::<f64>::zeros(g);
+    for _ in 0..200 {
+        for i in 0..g {
+            if a[(i, i)] <= 0.0 {
+                continue;
+            }
+            let rest: f64 = (0..g).filter(|&j| j != i).map(|j| a[(i, j)] * nu[j]).sum();
+            nu[i] = (-(b[i] + rest) / a[(i, i)]).clamp(-1.0, 1.0);
+        }
+    }
+    let held: Vec<(Signal, f64)> = prob
+        .floors
+        .iter()
+        .map(|&(s, f)| {
+            let (mut ss, mut cnt) = (0.0, 0usize);
+            for k in prob.held.clone() {
+                let Some((r, c)) = column(k, s, f) else {
+                    ss = f64::INFINITY;
+                    continue;
+                };
+                let e: f64 = r + c.iter().zip(nu.iter()).map(|(c, v)| c * v).sum::<f64>();
+                ss += e * e;
+                cnt += 1;
+            }
+            (s, (ss / cnt.max(1) as f64).sqrt() * f)
+        })
+        .collect();
+    prob.score(&held)
 }
 
 /// The search's used horizons again, the nuisance also moving the cart friction's

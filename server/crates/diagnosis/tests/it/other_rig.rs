@@ -57,3 +57,18 @@ fn an_actuator_delay_on_the_other_axis_is_named_and_fitted() {
     let d = first.parameters["delay_s"];
     assert!((d - 0.01).abs() < 0.25 * 0.01, "delay {d}");
 }
+
+#[test]
+fn an_axis_declared_off_within_its_tolerances_is_clean() {
+    // The truth is the 1.6 kg, 9 N s/m axis; the sidecar declares its mass 1.6 %
+    // light and its friction 4 % low, within their tolerances (2 % and 8 %).
+    let declared =
+        r#"{"mc": 1.5748, "cart_friction": "linear", "b": 8.654, "x_resolution_m": 2e-5}"#;
+    let out = run(&cart_run(1000.0, 2e-5, 8.0, None, declared));
+    assert_eq!(
+        out.report.verdict,
+        Verdict::NoSignificantMismatch,
+        "{}",
+        out.report.summary()
+    );
+}
