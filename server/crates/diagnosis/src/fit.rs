@@ -352,6 +352,26 @@ fn descend(
     (cost, z)
 }
 
+/// The minimiser of `nu' A nu / 2 + b' nu` (the normal equations `A nu = -b` of a
+/// least-squares fit) inside the box `|nu_i| <= 1`, by projected coordinate
+/// descent: Gauss-Seidel sweeps with each step clamped to the box (Bertsekas,
+/// *Nonlinear Programming*, 2nd ed., sec. 2.3), a fixed 200 of them. A
+/// coordinate with no curvature stays at 0.
+pub fn in_unit_box(a: &DMatrix<f64>, b: &DVector<f64>) -> DVector<f64> {
+    let g = b.len();
+    let mut nu = DVector::<f64>::zeros(g);
+    for _ in 0..200 {
+        for i in 0..g {
+            if a[(i, i)] <= 0.0 {
+                continue;
+            }
+            let rest: f64 = (0..g).filter(|&j| j != i).map(|j| a[(i, j)] * nu[j]).sum();
+            nu[i] = (-(b[i] + rest) / a[(i, i)]).clamp(-1.0, 1.0);
+        }
+    }
+    nu
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -405,5 +425,24 @@ mod tests {
         let res = |v: &[f64]| vec![v[0] - 3.0];
         let f = fit(&params, &[0.2], Budget::default(), &res);
         assert!((f.values[0] - 1.0).abs() < 1e-9, "{:?}", f);
+    }
+
+    #[test]
+    fn the_box_fit_is_the_solve_inside_and_the_constrained_optimum_outside() {
+        use nalgebra::{DMatrix, DVector};
+        // Inside the box: the normal equations' solution.
+        let a = DMatrix::from_row_slice(2, 2, &[2.0, 0.5, 0.5, 1.0]);
+        let b = DVector::from_vec(vec![-0.5, 0.2]);
+        let exact = -(a.clone().try_inverse().unwrap() * &b);
+        let nu = super::in_unit_box(&a, &b);
+        assert!((nu - exact).norm() < 1e-9);
+        // The unconstrained optimum (2.63, -1.01) is outside: the first coordinate sits
+        // on its bound and the second minimises given it (KKT: the gradient
+        // pushes out of the box on the bound, vanishes on the free coordinate).
+        let b = DVector::from_vec(vec![-4.75, -0.3]);
+        let nu = super::in_unit_box(&a, &b);
+        let grad = &a * &nu + &b;
+        assert!((nu[0] - 1.0).abs() < 1e-12 && grad[0] < 0.0, "{nu} {grad}");
+        assert!(nu[1].abs() < 1.0 && grad[1].abs() < 1e-9, "{nu} {grad}");
     }
 }

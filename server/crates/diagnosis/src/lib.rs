@@ -471,10 +471,9 @@ fn tolerance_spread(data: &Data, base: &Prediction, moved: &[Prediction]) -> Vec
 /// parameters are fitted within their tolerances on the training part: each move
 /// of [`tolerance_moves`] linearised about the declared replay `base`
 /// (`p + sum_i nu_i (moved_i - base)`), `nu` the least-squares fit over the
-/// training samples inside the box `|nu_i| <= 1` (the tolerance is a bound, not a
-/// deviation: a rig's parameters lie anywhere within it), by projected
-/// coordinate descent (Gauss-Seidel with each step clamped to the box; Bertsekas,
-/// *Nonlinear Programming*, 2nd ed., sec. 2.3).
+/// training samples inside the box `|nu_i| <= 1` ([`fit::in_unit_box`]; the
+/// tolerance is a bound, not a deviation: a rig's parameters lie anywhere within
+/// it).
 fn within_tolerances(
     prob: &Problem,
     p: &Prediction,
@@ -504,16 +503,7 @@ fn within_tolerances(
             b += &c * r;
         }
     }
-    let mut nu = DVector::<f64>::zeros(g);
-    for _ in 0..200 {
-        for i in 0..g {
-            if a[(i, i)] <= 0.0 {
-                continue;
-            }
-            let rest: f64 = (0..g).filter(|&j| j != i).map(|j| a[(i, j)] * nu[j]).sum();
-            nu[i] = (-(b[i] + rest) / a[(i, i)]).clamp(-1.0, 1.0);
-        }
-    }
+    let nu = fit::in_unit_box(&a, &b);
     let held: Vec<(Signal, f64)> = prob
         .floors
         .iter()
