@@ -156,15 +156,12 @@ pub fn diagnose(
         .first()
         .is_some_and(|s| s.model.score < s.score_before)
         && sel.nominal.score > EXPLAINABLE;
-    let moves = if prob.horizons.is_empty() {
-        tolerance_moves(&data, &nominal, method, ropts)
+    let (moves, spread) = if prob.horizons.is_empty() {
+        let moves = tolerance_moves(&data, &nominal, method, ropts);
+        let spread = tolerance_spread(&data, &nominal_full, &moves);
+        (moves, spread)
     } else {
-        Vec::new()
-    };
-    let spread = if prob.horizons.is_empty() {
-        tolerance_spread(&data, &nominal_full, &moves)
-    } else {
-        Vec::new()
+        (Vec::new(), Vec::new())
     };
     let verdict_floors: Vec<(Signal, f64)> = noise::verdict_floors(&data, &nominal, method, ropts)
         .iter()
@@ -185,33 +182,30 @@ pub fn diagnose(
     // friction is 8 % high, its tolerance, misses by 9.5 floors with the search's
     // nuisance and by 0.5 with them), and below the significance an effect counts
     // only if it takes [`select::SIGNIFICANT_DROP`] of the held-out error with them.
-    let moved_apart = (!prob.horizons.is_empty() && (beyond_noise || explains))
-        .then(|| split_horizons(&data, &setup, &prob.nominal));
-    let split_nominal = moved_apart
-        .as_deref()
-        .map(|hs| score_on(&prob, hs, &prob.nominal));
-    let beyond_noise = beyond_noise && split_nominal.is_none_or(|s| s > opts.significance);
+    let moved_apart = (!prob.horizons.is_empty() && (beyond_noise || explains)).then(|| {
+        let hs = split_horizons(&data, &setup, &prob.nominal);
+        let before = score_on(&prob, &hs, &prob.nominal);
+        (hs, before)
+    });
+    let beyond_noise = beyond_noise
+        && moved_apart
+            .as_ref()
+            .is_none_or(|(_, s)| *s > opts.significance);
+    // A whole-run or raw-shooting replay fits no nuisance: there the declared
+    // parameters are fitted within their tolerances for the check (a clean cart
+    // alone whose mass is 1.6 % off, within its 2 %, was taken for a mass error).
     let explains = explains
         && (beyond_noise
-            || match (moved_apart.as_deref(), split_nominal, sel.steps.first()) {
-                (Some(hs), Some(before), Some(first)) => {
-                    let model = prob.model(&cands, &first.model.terms);
-                    score_on(&prob, hs, &model) <= before * (1.0 - select::SIGNIFICANT_DROP)
-                }
-                _ => moved_apart.is_none(),
-            });
-    // A whole-run or raw-shooting replay fits no nuisance: below the significance
-    // its first effect must take the same drop off the held-out error once the
-    // declared parameters are fitted within their tolerances (a clean cart alone
-    // whose mass is 1.6 % off, within its 2 %, was taken for a mass error).
-    let explains = explains
-        && (beyond_noise
-            || !prob.horizons.is_empty()
             || sel.steps.first().is_some_and(|first| {
                 let model = prob.model(&cands, &first.model.terms);
-                let p = predict(&data, &model, method, 0..n, ropts);
-                let before = within_tolerances(&prob, &nominal_full, &nominal_full, &moves);
-                let after = within_tolerances(&prob, &p, &nominal_full, &moves);
+                let (before, after) = match &moved_apart {
+                    Some((hs, before)) => (*before, score_on(&prob, hs, &model)),
+                    None => {
+                        let p = predict(&data, &model, method, 0..n, ropts);
+                        let before = within_tolerances(&prob, &nominal_full, &nominal_full, &moves);
+                        (before, within_tolerances(&prob, &p, &nominal_full, &moves))
+                    }
+                };
                 after <= before * (1.0 - select::SIGNIFICANT_DROP)
             }));
     let significant = beyond_noise || explains;
@@ -543,11 +537,8 @@ fn split_horizons(data: &Data, setup: &Setup, nominal: &Model) -> Vec<Horizon> {
 
 /// A model's held-out score (floors, RMS over the horizons) on `horizons`.
 fn score_on(prob: &Problem, horizons: &[Horizon], model: &Model) -> f64 {
-    let ss: f64 = horizons
-        .iter()
-        .map(|h| select::combined_score(&prob.held_on(h, model), &h.floors).powi(2))
-        .sum();
-    (ss / horizons.len().max(1) as f64).sqrt()
+    let per: Vec<Vec<(Signal, f64)>> = horizons.iter().map(|h| prob.held_on(h, model)).collect();
+    select::horizons_score(&per, horizons)
 }
 
 /// The horizon the report's errors are shown on: of the horizons the fits compared,

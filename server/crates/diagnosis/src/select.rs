@@ -260,13 +260,7 @@ impl Problem<'_> {
         if !self.horizons.is_empty() {
             let per = self.held_out_horizons(model);
             let k = per.len().max(1) as f64;
-            let score = (per
-                .iter()
-                .zip(&self.horizons)
-                .map(|(e, h)| combined_score(e, &h.floors).powi(2))
-                .sum::<f64>()
-                / k)
-                .sqrt();
+            let score = horizons_score(&per, &self.horizons);
             let held = self
                 .floors
                 .iter()
@@ -694,6 +688,17 @@ fn last_implausibility(cands: &[Candidate], e: &Evaluated) -> f64 {
         .last()
         .map(|t| cands[t.candidate].implausibility(&t.values))
         .unwrap_or(0.0)
+}
+
+/// The combined score over horizons: the quadratic mean of each horizon's
+/// [`combined_score`] of its errors `per` in its own floors.
+pub fn horizons_score(per: &[Vec<(Signal, f64)>], horizons: &[Horizon]) -> f64 {
+    let ss: f64 = per
+        .iter()
+        .zip(horizons)
+        .map(|(e, h)| combined_score(e, &h.floors).powi(2))
+        .sum();
+    (ss / per.len().max(1) as f64).sqrt()
 }
 
 /// RMS over signals of each signal's held-out RMS error in units of its floor
