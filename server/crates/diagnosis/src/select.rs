@@ -558,6 +558,15 @@ pub fn search(
             // of a rod with air drag drifts in phase, and an encoder offset
             // fitted alone then looks useless).
         }
+        // The fits are made on the training part, the held-out part only judges
+        // them: a candidate whose fit does not lower the training cost below the
+        // current model's explains nothing there (its descent stalled away from
+        // neutral, where the current model is), and whatever it does on the held-out
+        // part is chance (an independent simulator's inverted run with an 8 ms lag,
+        // tests/data/edge/inverted_lag_e04: Coulomb friction descended from 0.5 N
+        // stalled at 0.18 N, 9 % above the declared model's training cost, and took
+        // 43 % of the held-out error, more than the lag's 18 %).
+        fits.retain(|f| f.train_cost < current.train_cost);
         let Some(best) = fits.first().cloned() else {
             break;
         };
