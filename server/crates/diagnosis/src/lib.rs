@@ -191,6 +191,10 @@ pub fn diagnose(
         && moved_apart
             .as_ref()
             .is_none_or(|(_, s)| *s > opts.significance);
+    // With them at the noise there is nothing left to explain: an effect's share of
+    // a miss below the floor is a share of noise (that clean run's force offset of
+    // -0.11 N took 43 % of the 0.5 floors).
+    let explains = explains && moved_apart.as_ref().is_none_or(|(_, s)| *s > EXPLAINABLE);
     // A whole-run or raw-shooting replay fits no nuisance: there the declared
     // parameters are fitted within their tolerances for the check (a clean cart
     // alone whose mass is 1.6 % off, within its 2 %, was taken for a mass error).
