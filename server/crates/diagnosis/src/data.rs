@@ -478,7 +478,12 @@ fn fit_limits(
         }
     }
     let x_max = rec.x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-    if !declared("track_half_length_m") && x_max > p.track_half_length_m {
+    // A cart at its stop reads the stop rounded to the nearest count, up to half a
+    // count beyond (0.15 m is 2851.7 counts of 52.6 um, read as 0.1500152 m), and
+    // a noisy encoder flickers one more count: only a reading beyond that says the
+    // stops are elsewhere.
+    let reading_margin = 2.0 * p.x_resolution_m.max(5e-5);
+    if !declared("track_half_length_m") && x_max > p.track_half_length_m + reading_margin {
         notes.push(format!(
             "track_half_length_m not declared and the cart reaches {x_max:.4} m, beyond the \
              rig's {:.4} m: the replay's end stops are moved out",

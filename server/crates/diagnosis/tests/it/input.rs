@@ -157,3 +157,48 @@ fn a_gzip_recording_without_angle_column_is_diagnosed() {
     assert_eq!(signals, ["x"]);
     gain_named(&out, 0.8);
 }
+
+/// An open-loop cart-only recording whose cart moves on the rig's encoder grid
+/// from 0 to `x_end` (m) and rests there.
+fn cart_reaching(x_end: f64) -> Recording {
+    let q = RigParams::default().x_resolution_m;
+    let side = r#"{"experiment": "open_loop", "configuration": "cart_only",
+        "sample_rate_hz": 2000, "input": {"kind": "zero"}}"#;
+    let mut text = String::from("t,x,u\n");
+    for k in 0..4000 {
+        let x = (x_end * (k as f64 / 2000.0).min(1.0) / q).round() * q;
+        text.push_str(&format!("{:.4},{x:.7},0.0\n", k as f64 * 5e-4));
+    }
+    Recording::from_reader(side, text.as_bytes(), "stop").expect("recording")
+}
+
+#[test]
+fn a_cart_read_at_its_end_stop_keeps_the_declared_track() {
+    let track = RigParams::default().track_half_length_m;
+    let q = RigParams::default().x_resolution_m;
+    // 0.15 m is 2851.7 counts: at the stop the encoder reads 2852 counts, past it.
+    let at_stop = (track / q).round() * q;
+    assert!(at_stop > track);
+    let data = Data::new(&cart_reaching(at_stop), &RigParams::default()).expect("data");
+    assert_eq!(data.params.track_half_length_m, track);
+    assert!(
+        !data
+            .adjustments
+            .iter()
+            .any(|a| a.contains("track_half_length_m")),
+        "{:?}",
+        data.adjustments
+    );
+    // Well beyond it, the stops are elsewhere and the replay's are moved out.
+    let data = Data::new(&cart_reaching(track + 0.05), &RigParams::default()).expect("data");
+    assert!(
+        data.params.track_half_length_m > track + 0.05,
+        "{} {:?}",
+        data.params.track_half_length_m,
+        data.adjustments
+    );
+    assert!(data
+        .adjustments
+        .iter()
+        .any(|a| a.contains("track_half_length_m")));
+}
