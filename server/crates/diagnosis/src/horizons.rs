@@ -61,13 +61,7 @@ fn sensitivities(
 ) -> DMatrix<f64> {
     let mut j = DMatrix::<f64>::zeros(rows.len() * signals.len(), moved.len());
     for (c, p) in moved.iter().enumerate() {
-        for (si, &sg) in signals.iter().enumerate() {
-            let (a, b) = (base.signal(sg), p.signal(sg));
-            for (ri, &k) in rows.iter().enumerate() {
-                let d = w[si * rows.len() + ri] * (b[k] - a[k]) / meas[si];
-                j[(si * rows.len() + ri, c)] = if d.is_finite() { d } else { 0.0 };
-            }
-        }
+        j.set_column(c, &weighted_rows(base, p, signals, rows, w, meas, 0.0));
     }
     j
 }
@@ -82,13 +76,27 @@ fn moved_rows(
     w: &[f64],
     meas: &[f64],
 ) -> DVector<f64> {
+    weighted_rows(base, moved, signals, rows, w, meas, 1e6)
+}
+
+/// `w (moved - base) / meas` on the segment's `rows`, signals one after the other,
+/// `fill` where not finite.
+fn weighted_rows(
+    base: &Prediction,
+    moved: &Prediction,
+    signals: &[Signal],
+    rows: &[usize],
+    w: &[f64],
+    meas: &[f64],
+    fill: f64,
+) -> DVector<f64> {
     let m = rows.len();
     let mut r = DVector::<f64>::zeros(m * signals.len());
     for (si, &sg) in signals.iter().enumerate() {
         let (a, b) = (base.signal(sg), moved.signal(sg));
         for (ri, &k) in rows.iter().enumerate() {
             let d = w[si * m + ri] * (b[k - moved.start] - a[k - base.start]) / meas[si];
-            r[si * m + ri] = if d.is_finite() { d } else { 1e6 };
+            r[si * m + ri] = if d.is_finite() { d } else { fill };
         }
     }
     r
