@@ -481,7 +481,8 @@ fn fit_limits(
     // A cart at its stop reads the stop rounded to the nearest count, up to half a
     // count beyond (0.15 m is 2851.7 counts of 52.6 um, read as 0.1500152 m), and
     // a noisy encoder flickers one more count: only a reading beyond that says the
-    // stops are elsewhere.
+    // stops are elsewhere (two counts, of at least 50 um: a sensor with no count,
+    // resolution 0, still reads its stop to its noise).
     let reading_margin = 2.0 * p.x_resolution_m.max(5e-5);
     if !declared("track_half_length_m") && x_max > p.track_half_length_m + reading_margin {
         notes.push(format!(

@@ -66,21 +66,12 @@ fn sensitivities(
     j
 }
 
-/// The rows of `moved - base` as a raw residual is (weighted, measurement units;
-/// 1e6 where not finite, so that a probe that diverged shows).
-fn moved_rows(
-    base: &Prediction,
-    moved: &Prediction,
-    signals: &[Signal],
-    rows: &[usize],
-    w: &[f64],
-    meas: &[f64],
-) -> DVector<f64> {
-    weighted_rows(base, moved, signals, rows, w, meas, 1e6)
-}
+/// What a probe's row becomes where its replay is not finite: large, so that a
+/// probe that diverged shows in the floor.
+const DIVERGED: f64 = 1e6;
 
-/// `w (moved - base) / meas` on the segment's `rows`, signals one after the other,
-/// `fill` where not finite.
+/// `w (moved - base) / meas` on the segment's `rows`, signals one after the other
+/// (weighted, measurement units, as a raw residual is), `fill` where not finite.
 fn weighted_rows(
     base: &Prediction,
     moved: &Prediction,
@@ -379,7 +370,7 @@ impl Horizon {
             let probes = [&start, &fine]
                 .into_iter()
                 .chain(&nuis)
-                .map(|p| moved_rows(&base, p, &signals, &rows, &w, &meas))
+                .map(|p| weighted_rows(&base, p, &signals, &rows, &w, &meas, DIVERGED))
                 .collect();
             segs.push(Segment {
                 start: s,
@@ -435,7 +426,7 @@ impl Horizon {
             seg.mg = (&g - &seg.j * (&seg.k * &g)) * sc;
             seg.g = g;
             for p in &added {
-                let probe = moved_rows(&base, p, &signals, &seg.rows, &seg.w, &h.meas);
+                let probe = weighted_rows(&base, p, &signals, &seg.rows, &seg.w, &h.meas, DIVERGED);
                 seg.probes.push(probe);
             }
         }
