@@ -206,8 +206,8 @@ pub fn diagnose(
                     Some((hs, before)) => (*before, score_on(&prob, hs, &model)),
                     None => {
                         let p = predict(&data, &model, method, 0..n, ropts);
-                        let before = within_tolerances(&prob, &nominal_full, &nominal_full, &moves);
-                        (before, within_tolerances(&prob, &p, &nominal_full, &moves))
+                        let within = WithinTolerances::new(&prob, &nominal_full, &moves);
+                        (within.score(&nominal_full), within.score(&p))
                     }
                 };
                 after <= before * (1.0 - select::SIGNIFICANT_DROP)
@@ -465,61 +465,96 @@ fn tolerance_spread(data: &Data, base: &Prediction, moved: &[Prediction]) -> Vec
         .collect()
 }
 
-/// The held-out score (floors) of the replay `p` over the run once the declared
-/// parameters are fitted within their tolerances on the training part: each move
-/// of [`tolerance_moves`] linearised about the declared replay `base`
-/// (`p + sum_i nu_i (moved_i - base)`), `nu` the least-squares fit over the
-/// training samples inside the box `|nu_i| <= 1` ([`fit::in_unit_box`]; the
-/// tolerance is a bound, not a deviation: a rig's parameters lie anywhere within
-/// it).
-fn within_tolerances(
-    prob: &Problem,
-    p: &Prediction,
-    base: &Prediction,
-    moved: &[Prediction],
-) -> f64 {
-    let data = prob.data;
-    let g = moved.len();
-    let stride = prob.stride.max(1);
-    let column = |k: usize, s: Signal, f: f64| -> Option<(f64, Vec<f64>)> {
-        let r = (p.signal(s).get(k)? - data.signal(s)[k]) / f;
-        let cols: Vec<f64> = moved
-            .iter()
-            .map(|m| Some((m.signal(s).get(k)? - base.signal(s).get(k)?) / f))
-            .collect::<Option<_>>()?;
-        (r.is_finite() && cols.iter().all(|v| v.is_finite())).then_some((r, cols))
-    };
-    let mut a = DMatrix::<f64>::zeros(g, g);
-    let mut b = DVector::<f64>::zeros(g);
-    for &(s, f) in &prob.floors {
-        for k in prob.train.clone().step_by(stride) {
-            let Some((r, c)) = column(k, s, f) else {
-                continue;
-            };
-            let c = DVector::from_vec(c);
-            a += &c * c.transpose();
-            b += &c * r;
-        }
-    }
-    let nu = fit::in_unit_box(&a, &b);
-    let held: Vec<(Signal, f64)> = prob
-        .floors
-        .iter()
-        .map(|&(s, f)| {
-            let (mut ss, mut cnt) = (0.0, 0usize);
-            for k in prob.held.clone() {
-                let Some((r, c)) = column(k, s, f) else {
-                    ss = f64::INFINITY;
-                    continue;
-                };
-                let e: f64 = r + c.iter().zip(nu.iter()).map(|(c, v)| c * v).sum::<f64>();
-                ss += e * e;
-                cnt += 1;
+/// The declared parameters fitted within their tolerances on the training part of
+/// a whole-run replay: each move of [`tolerance_moves`] linearised about the
+/// declared replay `base` (`p + sum_i nu_i (moved_i - base)`), `nu` the
+/// least-squares fit over the training samples inside the box `|nu_i| <= 1`
+/// ([`fit::in_unit_box`]; the tolerance is a bound, not a deviation: a rig's
+/// parameters lie anywhere within it). The normal matrix depends on the moves
+/// alone, so it is built once for every replay scored.
+struct WithinTolerances<'a> {
+    prob: &'a Problem<'a>,
+    base: &'a Prediction,
+    moved: &'a [Prediction],
+    normal: DMatrix<f64>,
+}
+
+impl<'a> WithinTolerances<'a> {
+    fn new(prob: &'a Problem<'a>, base: &'a Prediction, moved: &'a [Prediction]) -> Self {
+        let mut w = Self {
+            prob,
+            base,
+            moved,
+            normal: DMatrix::zeros(moved.len(), moved.len()),
+        };
+        let mut normal = DMatrix::<f64>::zeros(moved.len(), moved.len());
+        let mut c = DVector::<f64>::zeros(moved.len());
+        for &(s, f) in &prob.floors {
+            for k in prob.train.clone().step_by(prob.stride.max(1)) {
+                if w.columns(k, s, f, &mut c) {
+                    normal += &c * c.transpose();
+                }
             }
-            (s, (ss / cnt.max(1) as f64).sqrt() * f)
-        })
-        .collect();
-    prob.score(&held)
+        }
+        w.normal = normal;
+        w
+    }
+
+    /// The moves' differences at sample `k` of signal `s`, in units of `f`, into
+    /// `c`; false where any is not finite.
+    fn columns(&self, k: usize, s: Signal, f: f64, c: &mut DVector<f64>) -> bool {
+        let Some(&b) = self.base.signal(s).get(k) else {
+            return false;
+        };
+        for (ci, m) in c.iter_mut().zip(self.moved) {
+            match m.signal(s).get(k) {
+                Some(&v) if (v - b).is_finite() => *ci = (v - b) / f,
+                _ => return false,
+            }
+        }
+        true
+    }
+
+    /// The held-out score (floors) of the replay `p` with the tolerances fitted.
+    fn score(&self, p: &Prediction) -> f64 {
+        let prob = self.prob;
+        let data = prob.data;
+        let mut c = DVector::<f64>::zeros(self.moved.len());
+        let residual = |k: usize, s: Signal, f: f64| -> Option<f64> {
+            let r = (p.signal(s).get(k)? - data.signal(s)[k]) / f;
+            r.is_finite().then_some(r)
+        };
+        let mut b = DVector::<f64>::zeros(self.moved.len());
+        for &(s, f) in &prob.floors {
+            for k in prob.train.clone().step_by(prob.stride.max(1)) {
+                if let Some(r) = residual(k, s, f) {
+                    if self.columns(k, s, f, &mut c) {
+                        b += &c * r;
+                    }
+                }
+            }
+        }
+        let nu = fit::in_unit_box(&self.normal, &b);
+        let held: Vec<(Signal, f64)> = prob
+            .floors
+            .iter()
+            .map(|&(s, f)| {
+                let (mut ss, mut cnt) = (0.0, 0usize);
+                for k in prob.held.clone() {
+                    match residual(k, s, f) {
+                        Some(r) if self.columns(k, s, f, &mut c) => {
+                            let e = r + c.dot(&nu);
+                            ss += e * e;
+                            cnt += 1;
+                        }
+                        _ => ss = f64::INFINITY,
+                    }
+                }
+                (s, (ss / cnt.max(1) as f64).sqrt() * f)
+            })
+            .collect();
+        prob.score(&held)
+    }
 }
 
 /// The search's used horizons again, the nuisance also moving the cart friction's
