@@ -870,6 +870,30 @@ pub fn ladder(data: &Data, train_fraction: f64) -> (Vec<usize>, usize) {
 /// declared model misses most on the training part, in units of each horizon's
 /// floor, among those of at least [`SHORTEST_USED_S`].
 pub fn used(ladder: &[Horizon], dt: f64) -> Vec<usize> {
+    pick(ladder, dt, |a, b| b.nominal_train.total_cmp(&a.nominal_train))
+}
+
+/// The shortest horizons the fits may use, the declared loop's before the recorded
+/// command's: where a replay has least time to drift, whatever the model. An
+/// effect that makes the closed loop less damped (an inverted rod behind an
+/// actuator lag) also makes the longer horizons' replays from estimated starts
+/// drift, with the right model too (the generator's inverted run with a 24 ms lag:
+/// 17.7 floors held out on the most telling horizons, the declared model 22.2),
+/// where over a quarter of a second it cannot.
+pub fn shortest(ladder: &[Horizon], dt: f64) -> Vec<usize> {
+    pick(ladder, dt, |a, b| {
+        a.samples
+            .cmp(&b.samples)
+            .then(b.closed().cmp(&a.closed()))
+    })
+}
+
+/// [`USED`] horizons of the ladder that the fits may use, the first in `order`.
+fn pick(
+    ladder: &[Horizon],
+    dt: f64,
+    order: impl Fn(&Horizon, &Horizon) -> std::cmp::Ordering,
+) -> Vec<usize> {
     // A replay of the recorded command runs open loop: on an unstable plant (the
     // inverted rod) its start error grows until the linearised refinement no longer
     // follows it, and such a horizon is rough, not telling.
@@ -880,7 +904,7 @@ pub fn used(ladder: &[Horizon], dt: f64) -> Vec<usize> {
     if idx.is_empty() {
         idx = (0..ladder.len()).take(1).collect();
     }
-    idx.sort_by(|&a, &b| ladder[b].nominal_train.total_cmp(&ladder[a].nominal_train));
+    idx.sort_by(|&a, &b| order(&ladder[a], &ladder[b]));
     idx.truncate(USED);
     idx.sort_unstable();
     idx

@@ -226,6 +226,18 @@ pub fn diagnose(
         }
         _ => Verdict::Unexplained,
     };
+    let mut sel = sel;
+    let mut prob = prob;
+    let mut verdict = verdict;
+    let mut evaluations = sel.evaluations;
+    if verdict == Verdict::Unexplained && !setup.short.is_empty() && setup.short != setup.used {
+        let short = setup.problem_on(&data, &setup.short);
+        let again = select::search(&short, &cands, opts.max_effects, progress);
+        evaluations += again.evaluations;
+        if explained_on_short(&again) {
+            (prob, sel, verdict) = (short, again, Verdict::Explained);
+        }
+    }
     if verdict == Verdict::Unexplained {
         annotate_correlates(&data, &nominal_full, &mut windows);
     }
@@ -291,10 +303,24 @@ pub fn diagnose(
         traces,
         method,
         floors,
-        evaluations: sel.evaluations + 4,
+        evaluations: evaluations + 4,
         corrected: corrected_model.effects,
         ranking,
     })
+}
+
+/// Whether a search on the shortest horizons explains what the most telling ones
+/// left: the declared model misses there beyond the noise a perfect model's replay
+/// shows, and the corrected model is down at that noise ([`EXPLAINABLE`] floors,
+/// not merely below the significance: on a quarter of a second a mismatch has had
+/// little time to grow, and a cogging force that no candidate explains on the
+/// telling horizons must not pass for one by a short horizon's smaller miss).
+fn explained_on_short(sel: &select::Selection) -> bool {
+    sel.nominal.score > EXPLAINABLE
+        && sel
+            .steps
+            .last()
+            .is_some_and(|s| s.model.score <= EXPLAINABLE)
 }
 
 /// The replay method, noise floors and train/held-out split of a recording.
@@ -311,6 +337,9 @@ pub struct Setup {
     pub ladder: Vec<Horizon>,
     /// The ladder's horizons the fits and comparisons use (indices).
     pub used: Vec<usize>,
+    /// The ladder's shortest horizons the fits may use (indices), where a search
+    /// that leaves a mismatch on `used` looks again ([`horizons::shortest`]).
+    pub short: Vec<usize>,
     /// The ladder's horizon lengths (samples) and its training split, a multiple
     /// of the longest (`horizons::ladder`), whether the ladder is built or not.
     pub rungs: (Vec<usize>, usize),
@@ -340,6 +369,7 @@ impl Setup {
             stride: (split / opts.points_per_signal.max(1)).max(1),
             ladder: Vec::new(),
             used: Vec::new(),
+            short: Vec::new(),
             rungs: horizons::ladder(data, fraction),
         };
         if opts.refined_horizons && matches!(method, Method::Shooting { .. }) {
@@ -368,12 +398,18 @@ impl Setup {
                 .map(|&(h, c)| Horizon::with_loop(data, &nominal, h, split, stride, ropts, c))
                 .collect();
             setup.used = horizons::used(&setup.ladder, data.dt);
+            setup.short = horizons::shortest(&setup.ladder, data.dt);
         }
         setup
     }
 
     /// The fitting problem on `data`.
     pub fn problem<'a>(&self, data: &'a Data) -> Problem<'a> {
+        self.problem_on(data, &self.used)
+    }
+
+    /// The fitting problem on `data`, compared on the ladder's horizons `used`.
+    pub fn problem_on<'a>(&self, data: &'a Data, used: &[usize]) -> Problem<'a> {
         Problem {
             data,
             nominal: nominal_model(data),
@@ -384,7 +420,7 @@ impl Setup {
             opts: self.opts,
             stride: self.stride,
             robust: matches!(self.method, Method::Shooting { .. }).then_some(ROBUST_SCALE),
-            horizons: self.used.iter().map(|&i| self.ladder[i].clone()).collect(),
+            horizons: used.iter().map(|&i| self.ladder[i].clone()).collect(),
         }
     }
 }
