@@ -870,7 +870,9 @@ pub fn ladder(data: &Data, train_fraction: f64) -> (Vec<usize>, usize) {
 /// declared model misses most on the training part, in units of each horizon's
 /// floor, among those of at least [`SHORTEST_USED_S`].
 pub fn used(ladder: &[Horizon], dt: f64) -> Vec<usize> {
-    pick(ladder, dt, |a, b| b.nominal_train.total_cmp(&a.nominal_train))
+    pick(ladder, dt, |a, b| {
+        b.nominal_train.total_cmp(&a.nominal_train)
+    })
 }
 
 /// The shortest horizons the fits may use, the declared loop's before the recorded
@@ -882,9 +884,7 @@ pub fn used(ladder: &[Horizon], dt: f64) -> Vec<usize> {
 /// where over a quarter of a second it cannot.
 pub fn shortest(ladder: &[Horizon], dt: f64) -> Vec<usize> {
     pick(ladder, dt, |a, b| {
-        a.samples
-            .cmp(&b.samples)
-            .then(b.closed().cmp(&a.closed()))
+        a.samples.cmp(&b.samples).then(b.closed().cmp(&a.closed()))
     })
 }
 

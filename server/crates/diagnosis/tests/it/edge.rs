@@ -31,7 +31,7 @@ const CASES: [&str; 15] = [
 /// Cases right today (the fits on the refined horizons, the default). The goal is 13
 /// (the edge README's rule); this guards what is reached so far against
 /// regressions and is raised as the diagnosis improves.
-const AT_LEAST: usize = 11;
+const AT_LEAST: usize = 12;
 
 /// Cases right with the fits on the raw 0.25 s shooting (`--raw-shooting`).
 const AT_LEAST_RAW: usize = 7;
@@ -134,6 +134,9 @@ fn edge_set(opts: &Options, at_least: usize) {
         if name == "gantry_cogging_e15" {
             cogging_is_unexplained_with_what_is_left(&out.report);
         }
+        if name == "inverted_lag_e04" && opts.refined_horizons {
+            lag_is_explained_on_the_shortest_horizons(&out.report);
+        }
         match score(&out.report, &key, &side) {
             Ok(()) => right.push(name),
             Err(why) => wrong.push(format!("{name}: {why}")),
@@ -165,4 +168,18 @@ fn cogging_is_unexplained_with_what_is_left(r: &Report) {
     assert!(left.floors > diagnosis::SIGNIFICANCE, "{left:?}");
     assert!(left.removed < 0.9, "{left:?}");
     assert!(!left.windows.is_empty(), "{left:?}");
+}
+
+/// The inverted rod's 8 ms lag leaves the declared model 5 floors off on its most
+/// telling horizons (0.5 s and 1 s of the loop), where the lag fitted alone takes
+/// only a fifth of that: over those horizons the replay drifts apart with the right
+/// model too. Searched again on the quarter-second horizons, the lag takes the
+/// error down to the noise, and the report shows it there.
+fn lag_is_explained_on_the_shortest_horizons(r: &Report) {
+    assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
+    let first = r.diagnosis.first().expect("a finding");
+    assert_eq!(first.effect, "actuator_lag", "{}", r.summary());
+    let tau = first.parameters.get("tau_s").copied().unwrap_or(f64::NAN);
+    assert!((tau - 0.008).abs() <= 0.25 * 0.008, "tau_s {tau}");
+    assert_eq!(r.fit.horizon_s, Some(0.25), "{:?}", r.fit);
 }
