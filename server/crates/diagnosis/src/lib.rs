@@ -42,6 +42,7 @@ use rt_loop::recording::Recording;
 use rt_loop::RigParams;
 use select::{Problem, Selection};
 use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Knobs of a diagnosis.
 #[derive(Debug, Clone)]
@@ -147,7 +148,13 @@ pub fn diagnose(
     let cands = candidates::vocabulary(&data);
     let nominal_full = predict(&data, &nominal, method, 0..n, ropts);
     let mut windows = locate::windows(&data, &nominal_full, &floor_values, 8);
-    let sel = select::search(&prob, &cands, opts.max_effects, progress);
+    // The candidate fits of the first search, so that a second one (on the shortest
+    // horizons, below) counts on from them.
+    let fitted = AtomicUsize::new(0);
+    let sel = select::search(&prob, &cands, opts.max_effects, &|done, total| {
+        fitted.store(total, Ordering::Relaxed);
+        progress(done, total)
+    });
     // Significant: the nominal model misses by more than the noise allows, or it
     // misses by less but an effect fitted on the training part removes a
     // significant share of the error on the held-out part, which noise cannot do.
@@ -232,7 +239,10 @@ pub fn diagnose(
     let mut evaluations = sel.evaluations;
     if verdict == Verdict::Unexplained && !setup.short.is_empty() && setup.short != setup.used {
         let short = setup.problem_on(&data, &setup.short);
-        let again = select::search(&short, &cands, opts.max_effects, progress);
+        let before = fitted.load(Ordering::Relaxed);
+        let again = select::search(&short, &cands, opts.max_effects, &|done, total| {
+            progress(before + done, before + total)
+        });
         evaluations += again.evaluations;
         if explained_on_short(&again) {
             (prob, sel, verdict) = (short, again, Verdict::Explained);
