@@ -250,6 +250,20 @@ impl Horizon {
         )
     }
 
+    /// This horizon built again about `model` rather than the model it was built
+    /// about: its start-state sensitivities, weights and floor are `model`'s.
+    pub fn about(&self, data: &Data, model: &Model, o: Opts) -> Self {
+        Self::with_loop(
+            data,
+            model,
+            self.samples,
+            self.split,
+            self.stride,
+            o,
+            self.closed(),
+        )
+    }
+
     /// As [`Horizon::with_loop`] (`(samples, split, stride)`), with the nuisance
     /// `basis`.
     pub fn with_basis(

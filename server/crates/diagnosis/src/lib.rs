@@ -94,6 +94,11 @@ pub const SIGNIFICANCE: f64 = 4.0;
 /// replay scores about 1-2.5 of them).
 pub const EXPLAINABLE: f64 = 1.2;
 
+/// The most a right model's replay misses by, in the floors measured about it: a
+/// perfect model's replay scores about 1-2.5 of them (the generator's clean gantry
+/// with its nuisance, every parameter and effect the truth's: 2.44).
+pub const AT_NOISE: f64 = 2.5;
+
 /// Share of an effect's error a fitted correction may leave and still explain it: a
 /// fit whose parameters are within a quarter of the truth leaves up to a quarter of
 /// the effect's error. A remainder above both this and the significance is a
@@ -244,7 +249,7 @@ pub fn diagnose(
             progress(before + done, before + total)
         });
         evaluations += again.evaluations;
-        if explained_on_short(&again) {
+        if explained_on_short(&data, &setup, &short, &cands, &again) {
             (prob, sel, verdict) = (short, again, Verdict::Explained);
         }
     }
@@ -321,16 +326,35 @@ pub fn diagnose(
 
 /// Whether a search on the shortest horizons explains what the most telling ones
 /// left: the declared model misses there beyond the noise a perfect model's replay
-/// shows, and the corrected model is down at that noise ([`EXPLAINABLE`] floors,
-/// not merely below the significance: on a quarter of a second a mismatch has had
-/// little time to grow, and a cogging force that no candidate explains on the
-/// telling horizons must not pass for one by a short horizon's smaller miss).
-fn explained_on_short(sel: &select::Selection) -> bool {
-    sel.nominal.score > EXPLAINABLE
-        && sel
-            .steps
-            .last()
-            .is_some_and(|s| s.model.score <= EXPLAINABLE)
+/// shows ([`EXPLAINABLE`]), and the corrected model is down at the noise of its own
+/// replay ([`AT_NOISE`]): the horizons built again about it, their floors measured
+/// with it. An effect that makes the loop less damped makes its replay more
+/// sensitive to the start states than the declared model's, and the declared
+/// model's floor too narrow for it (the generator's inverted rod with a 24 ms lag:
+/// the true lag 2.3 floors on the 0.25 s horizons, 1.8 on its own). The noise, not
+/// merely the significance: on a quarter of a second a mismatch has had little time
+/// to grow, and physics outside the vocabulary must not pass for an effect by a
+/// short horizon's smaller miss.
+fn explained_on_short(
+    data: &Data,
+    setup: &Setup,
+    prob: &Problem,
+    cands: &[Candidate],
+    sel: &select::Selection,
+) -> bool {
+    let Some(last) = sel.steps.last() else {
+        return false;
+    };
+    if sel.nominal.score <= EXPLAINABLE {
+        return false;
+    }
+    let model = prob.model(cands, &last.model.terms);
+    let own: Vec<Horizon> = prob
+        .horizons
+        .par_iter()
+        .map(|h| h.about(data, &model, setup.opts))
+        .collect();
+    score_on(prob, &own, &model) <= AT_NOISE
 }
 
 /// The replay method, noise floors and train/held-out split of a recording.

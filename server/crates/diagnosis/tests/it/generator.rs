@@ -167,3 +167,46 @@ fn the_heavy_axis_recording_declares_only_mass_and_friction() {
     assert!(data.params.force_limit_n >= u_max);
     assert_eq!(data.signals().len(), 1);
 }
+
+/// The generator's inverted rod behind a 24 ms actuator lag: the lag makes the loop
+/// less damped, and over the horizons where the declared model misses most (0.5 s
+/// and longer) the replay from estimated starts drifts apart with the true lag too,
+/// so the first search leaves the mismatch unexplained. On the 0.25 s horizons the
+/// lag is found, and judged on those horizons built again about the corrected
+/// model (whose replay is more sensitive to its start than the declared one's) it
+/// is down at the noise: explained, by the lag, on the 0.25 s horizon.
+#[test]
+fn a_lag_that_undamps_the_loop_is_explained_on_the_shortest_horizons() {
+    use diagnosis::generator::{generate_with, Spec};
+    use diagnosis::report::Verdict;
+    let case = generate_with(
+        1000,
+        Kind::Inverted,
+        Spec {
+            effects: 1,
+            extra: false,
+            nuisance: false,
+        },
+    );
+    let truth = &case.effects[0];
+    assert_eq!(truth.effect, "actuator_lag");
+    let tau = truth.parameters["tau_s"];
+    assert!(tau > 0.02, "the case is a lag of 20 ms or more: {tau}");
+    let out = diagnose(
+        &case.recording,
+        &RigParams::default(),
+        &Options::default(),
+        &|_, _| {},
+    )
+    .expect("diagnosis");
+    let r = &out.report;
+    assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
+    let first = r.diagnosis.first().expect("a finding");
+    assert_eq!(first.effect, "actuator_lag", "{}", r.summary());
+    let fitted = first.parameters["tau_s"];
+    assert!(
+        (fitted - tau).abs() <= 0.25 * tau,
+        "tau_s {fitted} against {tau}"
+    );
+    assert_eq!(r.fit.horizon_s, Some(0.25), "{:?}", r.fit);
+}
