@@ -238,21 +238,26 @@ pub fn diagnose(
         }
         _ => Verdict::Unexplained,
     };
-    let mut sel = sel;
-    let mut prob = prob;
-    let mut verdict = verdict;
     let mut evaluations = sel.evaluations;
-    if verdict == Verdict::Unexplained && !setup.short.is_empty() && setup.short != setup.used {
-        let short = setup.problem_on(&data, &setup.short);
-        let before = fitted.load(Ordering::Relaxed);
-        let again = select::search(&short, &cands, opts.max_effects, &|done, total| {
-            progress(before + done, before + total)
-        });
-        evaluations += again.evaluations;
-        if explained_on_short(&data, &setup, &short, &cands, &again) {
-            (prob, sel, verdict) = (short, again, Verdict::Explained);
+    let again = (verdict == Verdict::Unexplained)
+        .then(|| {
+            let before = fitted.load(Ordering::Relaxed);
+            search_shortest(&data, &setup, &cands, opts, &|done, total| {
+                progress(before + done, before + total)
+            })
+        })
+        .flatten();
+    let (prob, sel, verdict) = match again {
+        Some((short, again, explained)) => {
+            evaluations += again.evaluations;
+            if explained {
+                (short, again, Verdict::Explained)
+            } else {
+                (prob, sel, verdict)
+            }
         }
-    }
+        None => (prob, sel, verdict),
+    };
     if verdict == Verdict::Unexplained {
         annotate_correlates(&data, &nominal_full, &mut windows);
     }
@@ -324,6 +329,25 @@ pub fn diagnose(
     })
 }
 
+/// The search again on the ladder's shortest horizons, where they are not the ones
+/// already searched: its problem, its selection and whether it explains the mismatch
+/// ([`explained_on_short`]).
+fn search_shortest<'a>(
+    data: &'a Data,
+    setup: &Setup,
+    cands: &[Candidate],
+    opts: &Options,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Option<(Problem<'a>, Selection, bool)> {
+    if setup.short.is_empty() || setup.short == setup.used {
+        return None;
+    }
+    let short = setup.problem_on(data, &setup.short);
+    let again = select::search(&short, cands, opts.max_effects, progress);
+    let explained = explained_on_short(data, setup, &short, cands, &again);
+    Some((short, again, explained))
+}
+
 /// Whether a search on the shortest horizons explains what the most telling ones
 /// left: the declared model misses there beyond the noise a perfect model's replay
 /// shows ([`EXPLAINABLE`]), and the corrected model is down at the noise of its own
@@ -340,7 +364,7 @@ fn explained_on_short(
     setup: &Setup,
     prob: &Problem,
     cands: &[Candidate],
-    sel: &select::Selection,
+    sel: &Selection,
 ) -> bool {
     let Some(last) = sel.steps.last() else {
         return false;
