@@ -153,16 +153,18 @@ impl Data {
             });
         }
         let n = rec.len();
-        if n < 200 {
+        if n < MIN_SAMPLES {
             return Err(DataError::Field {
                 field: "rows".into(),
-                reason: format!("{n} samples are too few to diagnose (need at least 200)"),
+                reason: format!(
+                    "{n} samples are too few to diagnose (need at least {MIN_SAMPLES})"
+                ),
             });
         }
         let mut exp = Experiment::from_recording(rec, base)?;
         let dt = exp.params.dt();
         let t0 = rec.t[0];
-        let t: Vec<f64> = rec.t.iter().map(|v| v - t0).collect();
+        let mut t: Vec<f64> = rec.t.iter().map(|v| v - t0).collect();
         check_grid(&t, dt)?;
         let declared = |key: &str| rec.meta.model.as_ref().is_some_and(|m| m.contains_key(key));
         let has_rod = exp.configuration != Configuration::CartOnly && exp.params.mp > 0.0;
@@ -186,6 +188,22 @@ impl Data {
         ];
         apply_quantisation(&mut exp.params, quantisation, &mut adjustments);
         fit_limits(&mut exp.params, rec, &declared, &mut adjustments);
+        let cut;
+        let rec = match held_at_stop(&rec.x, &exp.params) {
+            Some(end) => {
+                adjustments.push(format!(
+                    "the cart reaches an end stop at {:.3} s and stays there to the end: the \
+                     diagnosis uses the run before it (a cart held at the stop tells nothing \
+                     of the rig's physics)",
+                    t[end]
+                ));
+                cut = truncated(rec, end);
+                t.truncate(end);
+                &cut
+            }
+            None => rec,
+        };
+        let n = n.min(rec.len());
         let (controller, reference) = match &exp.drive {
             Drive::Closed {
                 controller,
@@ -322,6 +340,41 @@ impl Data {
             Signal::X => &self.x,
             Signal::Theta => &self.theta,
         }
+    }
+}
+
+/// Where the recorded cart reaches an end stop for good: the first sample of the
+/// final stretch in which it reads within two encoder steps and a millimetre of
+/// `track_half_length_m` (as `horizons` counts a segment at the stop), if that
+/// stretch is at least [`HELD_AT_STOP_S`] long and at least [`MIN_SAMPLES`] come
+/// before it. A closed loop that lost its rod, or a cart pushed into the stop, ends
+/// there (a real rig's supervisor would have stopped the run).
+fn held_at_stop(x: &[f64], p: &RigParams) -> Option<usize> {
+    let lim = p.track_half_length_m - (2.0 * p.x_resolution_m + 1e-3);
+    let end = x.iter().rposition(|v| v.abs() < lim).map_or(0, |k| k + 1);
+    let held = (x.len() - end) as f64 * p.dt();
+    (end < x.len() && end >= MIN_SAMPLES && held >= HELD_AT_STOP_S).then_some(end)
+}
+
+/// Shortest final stretch at an end stop (s) that [`held_at_stop`] cuts off.
+pub const HELD_AT_STOP_S: f64 = 0.5;
+
+/// Fewest samples a recording may have.
+pub const MIN_SAMPLES: usize = 200;
+
+/// The first `end` rows of `rec`.
+fn truncated(rec: &Recording, end: usize) -> Recording {
+    let cut = |v: &Vec<f64>| v[..end.min(v.len())].to_vec();
+    Recording {
+        meta: rec.meta.clone(),
+        t: cut(&rec.t),
+        x: cut(&rec.x),
+        theta: cut(&rec.theta),
+        u: cut(&rec.u),
+        r: rec.r.as_ref().map(cut),
+        xd: rec.xd.as_ref().map(cut),
+        thd: rec.thd.as_ref().map(cut),
+        extra: rec.extra.iter().map(|(k, v)| (k.clone(), cut(v))).collect(),
     }
 }
 

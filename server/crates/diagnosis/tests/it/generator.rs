@@ -210,3 +210,38 @@ fn a_lag_that_undamps_the_loop_is_explained_on_the_shortest_horizons() {
     );
     assert_eq!(r.fit.horizon_s, Some(0.25), "{:?}", r.fit);
 }
+
+/// The generator's inverted loop with a weak amplifier (gain 0.83) and a Coulomb
+/// friction of 2.4 N loses its rod at 3.7 s: the cart runs into its end stop and
+/// stays there for the remaining 16 s while the rod swings. The run is diagnosed up
+/// to the stop; scored over all of it, its held-out part (the cart at the stop) held
+/// nothing and the run was called clean.
+#[test]
+fn a_loop_that_ends_at_its_end_stop_is_diagnosed_before_it() {
+    use diagnosis::generator::{generate_with, Spec};
+    use diagnosis::report::Verdict;
+    let case = generate_with(
+        1002,
+        Kind::Inverted,
+        Spec {
+            effects: 2,
+            extra: false,
+            nuisance: false,
+        },
+    );
+    let truth: Vec<&str> = case.effects.iter().map(|e| e.effect.as_str()).collect();
+    assert_eq!(truth, ["force_gain_error", "cart_coulomb_friction"]);
+    let data = diagnosis::data::Data::new(&case.recording, &RigParams::default()).expect("data");
+    assert!(data.duration() < 4.0, "cut at {} s", data.duration());
+    let out = diagnose(
+        &case.recording,
+        &RigParams::default(),
+        &Options::default(),
+        &|_, _| {},
+    )
+    .expect("diagnosis");
+    let r = &out.report;
+    assert_ne!(r.verdict, Verdict::NoSignificantMismatch, "{}", r.summary());
+    let first = r.diagnosis.first().expect("a finding");
+    assert!(truth.contains(&first.effect.as_str()), "{}", r.summary());
+}

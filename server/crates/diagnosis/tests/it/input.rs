@@ -202,3 +202,41 @@ fn a_cart_read_at_its_end_stop_keeps_the_declared_track() {
         .iter()
         .any(|a| a.contains("track_half_length_m")));
 }
+
+#[test]
+fn a_cart_held_at_its_end_stop_is_diagnosed_up_to_the_stop() {
+    let track = RigParams::default().track_half_length_m;
+    let q = RigParams::default().x_resolution_m;
+    let at_stop = (track / q).round() * q;
+    // At the stop from about 1 s to the end of the 2 s run: the run is cut there.
+    let data = Data::new(&cart_reaching(at_stop), &RigParams::default()).expect("data");
+    let end = data.duration();
+    assert!((0.95..1.0).contains(&end), "cut at {end} s");
+    assert!(
+        data.adjustments.iter().any(|a| a.contains("end stop")),
+        "{:?}",
+        data.adjustments
+    );
+    // Short of the stop, nothing is cut.
+    let data = Data::new(&cart_reaching(0.1), &RigParams::default()).expect("data");
+    assert_eq!(data.len(), 4000);
+    assert!(!data.adjustments.iter().any(|a| a.contains("end stop")));
+}
+
+#[test]
+fn a_cart_that_touches_its_end_stop_and_leaves_it_is_not_cut() {
+    let track = RigParams::default().track_half_length_m;
+    let q = RigParams::default().x_resolution_m;
+    let side = r#"{"experiment": "open_loop", "configuration": "cart_only",
+        "sample_rate_hz": 2000, "input": {"kind": "zero"}}"#;
+    let mut text = String::from("t,x,u\n");
+    // Out to the stop, held there 0.6 s, and back to the middle.
+    for k in 0..6000 {
+        let s = k as f64 / 2000.0;
+        let x = track * (s.min(1.0) - (s - 1.6).clamp(0.0, 1.0));
+        text.push_str(&format!("{:.4},{:.7},0.0\n", s, (x / q).round() * q));
+    }
+    let rec = Recording::from_reader(side, text.as_bytes(), "touch").expect("recording");
+    let data = Data::new(&rec, &RigParams::default()).expect("data");
+    assert_eq!(data.len(), 6000);
+}
