@@ -18,6 +18,15 @@ use std::ops::Range;
 pub const PARAMETER_PENALTY: f64 = 0.03;
 /// Fractional drop of the held-out score an added effect must bring.
 pub const SIGNIFICANT_DROP: f64 = 0.25;
+/// Fractional drop below the greedy search's final held-out score that a search
+/// from the first round's runner-up must bring, with more effects, to replace it
+/// ([`search`]): at least half of what the greedy search left. Two effects can
+/// together mimic one of the vocabulary, or share a cable's error, to within a
+/// third of it (the generator's inverted loop with a track tilt: an angle offset
+/// and a force offset, 30 % below the tilt alone); a look-alike first effect that
+/// took part of a second one's error leaves much more (64-84 % on the generator's
+/// pairs).
+pub const BRANCH_DROP: f64 = 0.5;
 /// Candidates within this fraction of the best penalised score are look-alikes.
 pub const LOOK_ALIKE: f64 = 0.10;
 
@@ -458,15 +467,88 @@ pub struct Selection {
     pub evaluations: usize,
 }
 
-/// Run the greedy search, reporting progress as (done, total) candidate fits.
+/// Run the search, reporting progress as (done, total) candidate fits: greedy, and
+/// again from the first round's runner-up ([`runner_up`]) where that can matter,
+/// the branch kept if it ends [`BRANCH_DROP`] lower with more effects. A
+/// first effect that is a look-alike of the right one can take a share of a second
+/// effect's error too, and no second effect then adds enough to it (an open-loop
+/// cart with a 0.63 kg mass and 2.1 N of Coulomb friction: a 2.1 N dead zone
+/// first, 6.9 floors, and with the mass 6.5; the friction first, 10.9, and with
+/// the mass near the noise).
 pub fn search(
     prob: &Problem,
     cands: &[Candidate],
     max_effects: usize,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Selection {
-    let nominal = prob.evaluate_nominal();
-    let mut evaluations = nominal.evaluations;
+    let greedy = search_from(prob, cands, max_effects, progress, None);
+    let Some(taken) = runner_up(&greedy, max_effects) else {
+        return greedy;
+    };
+    let seed = (greedy.nominal.clone(), greedy.singles.clone(), taken);
+    let mut branch = search_from(prob, cands, max_effects, &|_, _| {}, Some(seed));
+    let end = |s: &Selection| s.steps.last().map_or(s.nominal.score, |st| st.model.score);
+    let better = branch.steps.len() > greedy.steps.len().max(1)
+        && end(&branch) <= end(&greedy) * (1.0 - BRANCH_DROP);
+    if better {
+        branch.evaluations += greedy.evaluations;
+        branch
+    } else {
+        Selection {
+            evaluations: greedy.evaluations + branch.evaluations,
+            ..greedy
+        }
+    }
+}
+
+/// Whether a search from the first round's runner-up could end better than the
+/// greedy one: the greedy search took a first effect and is not down at the
+/// noise, a second effect may be added, and a candidate beside the first effect
+/// and its look-alikes takes a significant share of the error alone. If so, the
+/// candidates the branch leaves out of its first round (that effect and its
+/// look-alikes).
+fn runner_up(greedy: &Selection, max_effects: usize) -> Option<Vec<usize>> {
+    let first = greedy.steps.first()?;
+    let last = greedy.steps.last()?;
+    if max_effects < 2 || last.model.score < AT_FLOOR {
+        return None;
+    }
+    let taken: Vec<usize> = first
+        .model
+        .terms
+        .iter()
+        .chain(first.alternatives.iter().flat_map(|a| a.terms.last()))
+        .map(|t| t.candidate)
+        .collect();
+    let nominal = &greedy.nominal;
+    greedy
+        .singles
+        .iter()
+        .filter(|e| e.train_cost < nominal.train_cost)
+        .filter(|e| e.score <= nominal.score * (1.0 - SIGNIFICANT_DROP))
+        .filter_map(|e| e.terms.last().map(|t| t.candidate))
+        .any(|c| !taken.contains(&c))
+        .then_some(taken)
+}
+
+/// The search; with `seed` (the nominal, the first round's fits, candidates to
+/// leave out) the first round is not fitted again and chooses among the others.
+fn search_from(
+    prob: &Problem,
+    cands: &[Candidate],
+    max_effects: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    seed: Option<(Evaluated, Vec<Evaluated>, Vec<usize>)>,
+) -> Selection {
+    let (nominal, seeded, left_out) = match seed {
+        Some((n, singles, out)) => (n, Some(singles), out),
+        None => (prob.evaluate_nominal(), None, Vec::new()),
+    };
+    let mut evaluations = if seeded.is_some() {
+        0
+    } else {
+        nominal.evaluations
+    };
     let mut steps: Vec<Step> = Vec::new();
     let mut singles = Vec::new();
     let mut current = nominal.clone();
@@ -499,7 +581,18 @@ pub fn search(
                     .map(|t| t.values.clone())
             })
         };
-        let mut fits: Vec<Evaluated> = if joint {
+        let mut fits: Vec<Evaluated> = if let (0, Some(singles)) = (round, &seeded) {
+            // The seeded first round: its fits, but those left out.
+            singles
+                .iter()
+                .filter(|e| {
+                    e.terms
+                        .last()
+                        .is_some_and(|t| !left_out.contains(&t.candidate))
+                })
+                .cloned()
+                .collect()
+        } else if joint {
             let mut screened: Vec<(f64, usize, Vec<f64>, usize, f64)> = todo
                 .par_iter()
                 .map(|&i| {
@@ -533,8 +626,10 @@ pub fn search(
                 })
                 .collect()
         };
-        evaluations += fits.iter().map(|f| f.evaluations).sum::<usize>();
-        fits.sort_by(|a, b| a.penalised(cands).total_cmp(&b.penalised(cands)));
+        if !(round == 0 && seeded.is_some()) {
+            evaluations += fits.iter().map(|f| f.evaluations).sum::<usize>();
+            fits.sort_by(|a, b| a.penalised(cands).total_cmp(&b.penalised(cands)));
+        }
         // Beyond the first effect, every candidate is refitted jointly with the effects
         // already chosen: an effect fitted alone absorbs part of another's error (a
         // Stribeck excess takes some of a gain error), and only the joint fit shows
@@ -552,7 +647,7 @@ pub fn search(
             fits.sort_by(|a, b| a.penalised(cands).total_cmp(&b.penalised(cands)));
         }
         if round == 0 {
-            singles = fits.clone();
+            singles = seeded.clone().unwrap_or_else(|| fits.clone());
             // Later rounds refit every candidate, not only those that explained
             // something alone: one effect can hide another (a whole-run replay
             // of a rod with air drag drifts in phase, and an encoder offset

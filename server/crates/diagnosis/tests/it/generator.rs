@@ -245,3 +245,46 @@ fn a_loop_that_ends_at_its_end_stop_is_diagnosed_before_it() {
     let first = r.diagnosis.first().expect("a finding");
     assert!(truth.contains(&first.effect.as_str()), "{}", r.summary());
 }
+
+/// The generator's open-loop cart forcing with a 0.63 kg effective cart mass and
+/// 2.1 N of Coulomb friction: a dead zone of 2.1 N explains most of it alone, more
+/// than the friction does, and nothing adds enough to it; the search from the
+/// first round's runner-up finds the friction and the mass, both within 25 %.
+#[test]
+fn a_pair_hidden_behind_a_look_alike_first_effect_is_found_from_the_runner_up() {
+    use diagnosis::generator::{generate_with, Spec};
+    use diagnosis::report::Verdict;
+    let case = generate_with(
+        1000,
+        Kind::CartForcing,
+        Spec {
+            effects: 2,
+            extra: false,
+            nuisance: false,
+        },
+    );
+    let truth: Vec<&str> = case.effects.iter().map(|e| e.effect.as_str()).collect();
+    assert_eq!(truth, ["cart_mass_error", "cart_coulomb_friction"]);
+    let out = diagnose(
+        &case.recording,
+        &RigParams::default(),
+        &Options::default(),
+        &|_, _| {},
+    )
+    .expect("diagnosis");
+    let r = &out.report;
+    assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
+    for (e, key) in [
+        ("cart_mass_error", "mass_kg"),
+        ("cart_coulomb_friction", "coulomb_n"),
+    ] {
+        let found = r
+            .diagnosis
+            .iter()
+            .find(|d| d.effect == e)
+            .unwrap_or_else(|| panic!("{e} not found: {}", r.summary()));
+        let truth = case.effects.iter().find(|t| t.effect == e).expect("truth");
+        let (v, t) = (found.parameters[key], truth.parameters[key]);
+        assert!((v - t).abs() <= 0.25 * t, "{e} {key} {v} against {t}");
+    }
+}
