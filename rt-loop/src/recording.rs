@@ -171,6 +171,26 @@ impl Recording {
         self.t.is_empty()
     }
 
+    /// The first `n` rows (all of them if there are fewer), every column cut alike.
+    pub fn head(&self, n: usize) -> Recording {
+        let cut = |v: &Vec<f64>| v[..n.min(v.len())].to_vec();
+        Recording {
+            meta: self.meta.clone(),
+            t: cut(&self.t),
+            x: cut(&self.x),
+            theta: cut(&self.theta),
+            u: cut(&self.u),
+            r: self.r.as_ref().map(cut),
+            xd: self.xd.as_ref().map(cut),
+            thd: self.thd.as_ref().map(cut),
+            extra: self
+                .extra
+                .iter()
+                .map(|(k, v)| (k.clone(), cut(v)))
+                .collect(),
+        }
+    }
+
     /// Duration (s): last sample time minus first.
     pub fn duration(&self) -> f64 {
         match (self.t.first(), self.t.last()) {

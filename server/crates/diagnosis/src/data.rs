@@ -197,13 +197,13 @@ impl Data {
                      of the rig's physics)",
                     t[end]
                 ));
-                cut = truncated(rec, end);
+                cut = rec.head(end);
                 t.truncate(end);
                 &cut
             }
             None => rec,
         };
-        let n = n.min(rec.len());
+        let n = rec.len();
         let (controller, reference) = match &exp.drive {
             Drive::Closed {
                 controller,
@@ -343,14 +343,22 @@ impl Data {
     }
 }
 
+/// How far from the track's centre (m) a recorded cart is still clear of its end
+/// stops: two encoder steps (`step`, m) and a millimetre inside
+/// `track_half_length_m` (a cart at the stop reads up to a count beyond it, and a
+/// noisy encoder flickers one more).
+pub fn clear_of_stops_within(track_half_length_m: f64, step: f64) -> f64 {
+    track_half_length_m - (2.0 * step + 1e-3)
+}
+
 /// Where the recorded cart reaches an end stop for good: the first sample of the
-/// final stretch in which it reads within two encoder steps and a millimetre of
-/// `track_half_length_m` (as `horizons` counts a segment at the stop), if that
-/// stretch is at least [`HELD_AT_STOP_S`] long and at least [`MIN_SAMPLES`] come
-/// before it. A closed loop that lost its rod, or a cart pushed into the stop, ends
-/// there (a real rig's supervisor would have stopped the run).
+/// final stretch in which it is not clear of them ([`clear_of_stops_within`], as
+/// `horizons` counts a segment at the stop), if that stretch is at least
+/// [`HELD_AT_STOP_S`] long and at least [`MIN_SAMPLES`] come before it. A closed
+/// loop that lost its rod, or a cart pushed into the stop, ends there (a real rig's
+/// supervisor would have stopped the run).
 fn held_at_stop(x: &[f64], p: &RigParams) -> Option<usize> {
-    let lim = p.track_half_length_m - (2.0 * p.x_resolution_m + 1e-3);
+    let lim = clear_of_stops_within(p.track_half_length_m, p.x_resolution_m);
     let end = x.iter().rposition(|v| v.abs() < lim).map_or(0, |k| k + 1);
     let held = (x.len() - end) as f64 * p.dt();
     (end < x.len() && end >= MIN_SAMPLES && held >= HELD_AT_STOP_S).then_some(end)
@@ -361,22 +369,6 @@ pub const HELD_AT_STOP_S: f64 = 0.5;
 
 /// Fewest samples a recording may have.
 pub const MIN_SAMPLES: usize = 200;
-
-/// The first `end` rows of `rec`.
-fn truncated(rec: &Recording, end: usize) -> Recording {
-    let cut = |v: &Vec<f64>| v[..end.min(v.len())].to_vec();
-    Recording {
-        meta: rec.meta.clone(),
-        t: cut(&rec.t),
-        x: cut(&rec.x),
-        theta: cut(&rec.theta),
-        u: cut(&rec.u),
-        r: rec.r.as_ref().map(cut),
-        xd: rec.xd.as_ref().map(cut),
-        thd: rec.thd.as_ref().map(cut),
-        extra: rec.extra.iter().map(|(k, v)| (k.clone(), cut(v))).collect(),
-    }
-}
 
 /// The rows must follow the sample grid `k dt`: jitter within half a period is a
 /// clock's, a gap of two periods a missing sample, a wrong mean spacing a wrong rate.

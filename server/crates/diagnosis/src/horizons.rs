@@ -42,7 +42,7 @@
 //! answers an actuator's mismatch and hides much of it, the recorded command
 //! through the plant does not.
 
-use super::data::{Data, Signal, TOLERANCES};
+use super::data::{clear_of_stops_within, Data, Signal, TOLERANCES};
 use super::noise::white_noise;
 use super::replay::{predict, Method, Model, Opts, Prediction};
 use nalgebra::{DMatrix, DVector};
@@ -768,14 +768,16 @@ fn segment_bounds(n: usize, samples: usize, split: usize) -> Vec<(usize, usize)>
     out
 }
 
-/// The segments in which the recorded cart stays clear of the end stops (two
-/// encoder steps and a millimetre inside `track_half_length_m`), or all of them if
-/// none does. The stop is inelastic (`rt_loop`'s plant): a segment that strikes it
-/// has a kink that the linearised start-state refinement cannot follow, and it
-/// tells nothing about the vocabulary's effects.
+/// The segments in which the recorded cart stays clear of the end stops
+/// ([`clear_of_stops_within`]), or all of them if none does. The stop is
+/// inelastic (`rt_loop`'s plant): a segment that strikes it has a kink that the
+/// linearised start-state refinement cannot follow, and it tells nothing about the
+/// vocabulary's effects.
 fn clear_of_end_stops(data: &Data, bounds: Vec<(usize, usize)>) -> Vec<(usize, usize)> {
-    let margin = 2.0 * data.encoder_step(Signal::X) + 1e-3;
-    let lim = data.params.track_half_length_m - margin;
+    let lim = clear_of_stops_within(
+        data.params.track_half_length_m,
+        data.encoder_step(Signal::X),
+    );
     let clear: Vec<(usize, usize)> = bounds
         .iter()
         .copied()

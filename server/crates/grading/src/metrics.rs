@@ -616,27 +616,11 @@ pub fn compute(rec: &Recording, ctx: &MetricContext) -> Result<Metrics, GradeErr
     match stop.as_ref().and_then(|s| s.t) {
         Some(ts) if rec.t.last().is_some_and(|&l| l > ts) => {
             let n = rec.t.partition_point(|&t| t <= ts).max(1);
-            let mut m = compute_samples(&truncate(rec, n), ctx, stop.clone())?;
+            let mut m = compute_samples(&rec.head(n), ctx, stop.clone())?;
             m.run.duration_s = rec.duration();
             Ok(m)
         }
         _ => compute_samples(rec, ctx, stop),
-    }
-}
-
-/// The first `n` samples of a recording.
-fn truncate(rec: &Recording, n: usize) -> Recording {
-    let cut = |v: &Vec<f64>| v[..n.min(v.len())].to_vec();
-    Recording {
-        meta: rec.meta.clone(),
-        t: cut(&rec.t),
-        x: cut(&rec.x),
-        theta: cut(&rec.theta),
-        u: cut(&rec.u),
-        r: rec.r.as_ref().map(cut),
-        xd: rec.xd.as_ref().map(cut),
-        thd: rec.thd.as_ref().map(cut),
-        extra: Vec::new(),
     }
 }
 
