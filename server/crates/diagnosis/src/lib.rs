@@ -575,32 +575,42 @@ struct WithinTolerances<'a> {
 
 impl<'a> WithinTolerances<'a> {
     fn new(prob: &'a Problem<'a>, base: &'a Prediction, moved: &'a [Prediction]) -> Self {
-        let mut w = Self {
-            prob,
-            base,
-            moved,
-            normal: DMatrix::zeros(moved.len(), moved.len()),
-        };
         let mut normal = DMatrix::<f64>::zeros(moved.len(), moved.len());
         let mut c = DVector::<f64>::zeros(moved.len());
         for &(s, f) in &prob.floors {
             for k in prob.train.clone().step_by(prob.stride.max(1)) {
-                if w.columns(k, s, f, &mut c) {
+                if Self::moves_at(base, moved, k, s, f, &mut c) {
                     normal += &c * c.transpose();
                 }
             }
         }
-        w.normal = normal;
-        w
+        Self {
+            prob,
+            base,
+            moved,
+            normal,
+        }
     }
 
-    /// The moves' differences at sample `k` of signal `s`, in units of `f`, into
-    /// `c`; false where any is not finite.
+    /// See [`WithinTolerances::moves_at`].
     fn columns(&self, k: usize, s: Signal, f: f64, c: &mut DVector<f64>) -> bool {
-        let Some(&b) = self.base.signal(s).get(k) else {
+        Self::moves_at(self.base, self.moved, k, s, f, c)
+    }
+
+    /// The differences `moved - base` at sample `k` of signal `s`, in units of `f`,
+    /// into `c`; false where any is not finite.
+    fn moves_at(
+        base: &Prediction,
+        moved: &[Prediction],
+        k: usize,
+        s: Signal,
+        f: f64,
+        c: &mut DVector<f64>,
+    ) -> bool {
+        let Some(&b) = base.signal(s).get(k) else {
             return false;
         };
-        for (ci, m) in c.iter_mut().zip(self.moved) {
+        for (ci, m) in c.iter_mut().zip(moved) {
             match m.signal(s).get(k) {
                 Some(&v) if (v - b).is_finite() => *ci = (v - b) / f,
                 _ => return false,

@@ -540,17 +540,11 @@ fn search_from(
     progress: &(dyn Fn(usize, usize) + Sync),
     seed: Option<(Evaluated, Vec<Evaluated>, Vec<usize>)>,
 ) -> Selection {
-    let (nominal, seeded, left_out) = match seed {
-        Some((n, singles, out)) => (n, Some(singles), out),
-        None => (prob.evaluate_nominal(), None, Vec::new()),
-    };
-    let mut evaluations = if seeded.is_some() {
-        0
-    } else {
-        nominal.evaluations
-    };
+    let seeded = seed.is_some();
+    let (nominal, mut singles, left_out) =
+        seed.unwrap_or_else(|| (prob.evaluate_nominal(), Vec::new(), Vec::new()));
+    let mut evaluations = if seeded { 0 } else { nominal.evaluations };
     let mut steps: Vec<Step> = Vec::new();
-    let mut singles = Vec::new();
     let mut current = nominal.clone();
     let mut excluded: Vec<usize> = Vec::new();
     let total = cands.len() * max_effects.max(1);
@@ -581,8 +575,9 @@ fn search_from(
                     .map(|t| t.values.clone())
             })
         };
-        let mut fits: Vec<Evaluated> = if let (0, Some(singles)) = (round, &seeded) {
-            // The seeded first round: its fits, but those left out.
+        // A seeded first round reuses the seed's fits, but those left out.
+        let reused = round == 0 && seeded;
+        let mut fits: Vec<Evaluated> = if reused {
             singles
                 .iter()
                 .filter(|e| {
@@ -626,7 +621,7 @@ fn search_from(
                 })
                 .collect()
         };
-        if !(round == 0 && seeded.is_some()) {
+        if !reused {
             evaluations += fits.iter().map(|f| f.evaluations).sum::<usize>();
             fits.sort_by(|a, b| a.penalised(cands).total_cmp(&b.penalised(cands)));
         }
@@ -646,8 +641,8 @@ fn search_from(
             }
             fits.sort_by(|a, b| a.penalised(cands).total_cmp(&b.penalised(cands)));
         }
-        if round == 0 {
-            singles = seeded.clone().unwrap_or_else(|| fits.clone());
+        if round == 0 && !reused {
+            singles = fits.clone();
             // Later rounds refit every candidate, not only those that explained
             // something alone: one effect can hide another (a whole-run replay
             // of a rod with air drag drifts in phase, and an encoder offset

@@ -99,6 +99,29 @@ fn a_clean_run_with_large_reversals_has_no_significant_mismatch() {
 }
 
 /// RMS difference (m) of two recordings' cart positions.
+/// The generator's case `seed` of `kind` with `effects` concealed and no nuisance
+/// (the replay model itself).
+fn exact_case(seed: u64, kind: Kind, effects: usize) -> diagnosis::generator::Case {
+    use diagnosis::generator::{generate_with, Spec};
+    let spec = Spec {
+        effects,
+        extra: false,
+        nuisance: false,
+    };
+    generate_with(seed, kind, spec)
+}
+
+/// `case` diagnosed with the default options against the default rig.
+fn diagnosed(case: &diagnosis::generator::Case) -> diagnosis::Outcome {
+    diagnose(
+        &case.recording,
+        &RigParams::default(),
+        &Options::default(),
+        &|_, _| {},
+    )
+    .expect("diagnosis")
+}
+
 fn x_rms(a: &rt_loop::recording::Recording, b: &rt_loop::recording::Recording) -> f64 {
     let n = a.len().min(b.len());
     let ss: f64 = (0..n).map(|k| (a.x[k] - b.x[k]).powi(2)).sum();
@@ -177,28 +200,13 @@ fn the_heavy_axis_recording_declares_only_mass_and_friction() {
 /// is down at the noise: explained, by the lag, on the 0.25 s horizon.
 #[test]
 fn a_lag_that_undamps_the_loop_is_explained_on_the_shortest_horizons() {
-    use diagnosis::generator::{generate_with, Spec};
     use diagnosis::report::Verdict;
-    let case = generate_with(
-        1000,
-        Kind::Inverted,
-        Spec {
-            effects: 1,
-            extra: false,
-            nuisance: false,
-        },
-    );
+    let case = exact_case(1000, Kind::Inverted, 1);
     let truth = &case.effects[0];
     assert_eq!(truth.effect, "actuator_lag");
     let tau = truth.parameters["tau_s"];
     assert!(tau > 0.02, "the case is a lag of 20 ms or more: {tau}");
-    let out = diagnose(
-        &case.recording,
-        &RigParams::default(),
-        &Options::default(),
-        &|_, _| {},
-    )
-    .expect("diagnosis");
+    let out = diagnosed(&case);
     let r = &out.report;
     assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
     let first = r.diagnosis.first().expect("a finding");
@@ -218,28 +226,13 @@ fn a_lag_that_undamps_the_loop_is_explained_on_the_shortest_horizons() {
 /// nothing and the run was called clean.
 #[test]
 fn a_loop_that_ends_at_its_end_stop_is_diagnosed_before_it() {
-    use diagnosis::generator::{generate_with, Spec};
     use diagnosis::report::Verdict;
-    let case = generate_with(
-        1002,
-        Kind::Inverted,
-        Spec {
-            effects: 2,
-            extra: false,
-            nuisance: false,
-        },
-    );
+    let case = exact_case(1002, Kind::Inverted, 2);
     let truth: Vec<&str> = case.effects.iter().map(|e| e.effect.as_str()).collect();
     assert_eq!(truth, ["force_gain_error", "cart_coulomb_friction"]);
     let data = diagnosis::data::Data::new(&case.recording, &RigParams::default()).expect("data");
     assert!(data.duration() < 4.0, "cut at {} s", data.duration());
-    let out = diagnose(
-        &case.recording,
-        &RigParams::default(),
-        &Options::default(),
-        &|_, _| {},
-    )
-    .expect("diagnosis");
+    let out = diagnosed(&case);
     let r = &out.report;
     assert_ne!(r.verdict, Verdict::NoSignificantMismatch, "{}", r.summary());
     let first = r.diagnosis.first().expect("a finding");
@@ -252,26 +245,11 @@ fn a_loop_that_ends_at_its_end_stop_is_diagnosed_before_it() {
 /// first round's runner-up finds the friction and the mass, both within 25 %.
 #[test]
 fn a_pair_hidden_behind_a_look_alike_first_effect_is_found_from_the_runner_up() {
-    use diagnosis::generator::{generate_with, Spec};
     use diagnosis::report::Verdict;
-    let case = generate_with(
-        1000,
-        Kind::CartForcing,
-        Spec {
-            effects: 2,
-            extra: false,
-            nuisance: false,
-        },
-    );
+    let case = exact_case(1000, Kind::CartForcing, 2);
     let truth: Vec<&str> = case.effects.iter().map(|e| e.effect.as_str()).collect();
     assert_eq!(truth, ["cart_mass_error", "cart_coulomb_friction"]);
-    let out = diagnose(
-        &case.recording,
-        &RigParams::default(),
-        &Options::default(),
-        &|_, _| {},
-    )
-    .expect("diagnosis");
+    let out = diagnosed(&case);
     let r = &out.report;
     assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
     for (e, key) in [
