@@ -44,8 +44,9 @@
 
 use super::data::{clear_of_stops_within, Data, Signal, TOLERANCES};
 use super::noise::white_noise;
-use super::replay::{predict, Method, Model, Opts, Prediction};
+use super::replay::{predict, predict_segments, Method, Model, Opts, Prediction};
 use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 use rt_loop::RigParams;
 use std::ops::Range;
 
@@ -93,21 +94,166 @@ fn weighted_rows(
     r
 }
 
-/// The floor's replays of the declared model beside the nuisance moves: the start
-/// states one standard error off, and the integrator [`FINER`] times finer.
-fn floor_probes(data: &Data, nominal: &Model, method: Method, o: Opts) -> (Prediction, Prediction) {
-    let n = data.len();
-    let probe = |po: Opts| predict(data, nominal, method, 0..n, po);
-    let start = probe(Opts {
-        state_perturbation: 1.0,
-        position_perturbation: 1.0,
-        ..o
-    });
-    let fine = probe(Opts {
-        substeps: o.substeps * FINER,
-        ..o
-    });
-    (start, fine)
+/// The declared model's replays a horizon is built from: `T` is a model with its
+/// replay options before the replay and the prediction after it.
+#[derive(Debug, Clone)]
+struct Replays<T> {
+    base: T,
+    /// The start state moved by its prior deviation, a component each
+    /// ([`state_sigmas`]).
+    starts: Vec<T>,
+    /// The cart's start velocity moved the other way.
+    back_velocity: T,
+    /// Each nuisance move of the basis ([`nuisance_models`]).
+    nuisance: Vec<T>,
+    /// Open loop: the friction moved up and down by its tolerance.
+    friction: Option<(FrictionUp<T>, T)>,
+    /// The floor's probes beside the nuisance moves: the start states one standard
+    /// error off, and the integrator [`FINER`] times finer.
+    start: T,
+    fine: T,
+}
+
+/// The friction moved up by its tolerance: a nuisance move already, or its own
+/// replay.
+#[derive(Debug, Clone)]
+enum FrictionUp<T> {
+    Nuisance(usize),
+    Own(T),
+}
+
+impl Replays<(Model, Opts)> {
+    fn of(data: &Data, nominal: &Model, o: Opts, closed: bool, basis: Basis) -> Self {
+        let sig = state_sigmas(data);
+        let with = |po: Opts| (nominal.clone(), po);
+        let nuis = nuisance_models(data, nominal, basis);
+        let friction = (!closed).then(|| {
+            let up = friction_moved(nominal, TOLERANCES.friction);
+            let up = match nuis.iter().position(|m| *m == up) {
+                Some(i) => FrictionUp::Nuisance(i),
+                None => FrictionUp::Own((up, o)),
+            };
+            (up, (friction_moved(nominal, -TOLERANCES.friction), o))
+        });
+        Self {
+            base: with(o),
+            starts: sig
+                .iter()
+                .map(|d| {
+                    with(Opts {
+                        start_delta: *d,
+                        ..o
+                    })
+                })
+                .collect(),
+            back_velocity: with(Opts {
+                start_delta: sig[1].map(|v| -v),
+                ..o
+            }),
+            nuisance: nuis.into_iter().map(|m| (m, o)).collect(),
+            friction,
+            start: with(Opts {
+                state_perturbation: 1.0,
+                position_perturbation: 1.0,
+                ..o
+            }),
+            fine: with(Opts {
+                substeps: o.substeps * FINER,
+                ..o
+            }),
+        }
+    }
+}
+
+impl<T: Sync> Replays<T> {
+    /// Every item, in a fixed order.
+    fn items(&self) -> Vec<&T> {
+        let mut v = vec![&self.base];
+        v.extend(&self.starts);
+        v.push(&self.back_velocity);
+        v.extend(&self.nuisance);
+        if let Some((up, down)) = &self.friction {
+            if let FrictionUp::Own(u) = up {
+                v.push(u);
+            }
+            v.push(down);
+        }
+        v.push(&self.start);
+        v.push(&self.fine);
+        v
+    }
+
+    /// The same shape filled from `items` (in [`Replays::items`]'s order).
+    fn refill<U>(&self, items: Vec<U>) -> Replays<U> {
+        let mut it = items.into_iter();
+        let mut next = || it.next().expect("one item per replay");
+        let base = next();
+        let starts = self.starts.iter().map(|_| next()).collect();
+        let back_velocity = next();
+        let nuisance = self.nuisance.iter().map(|_| next()).collect();
+        let friction = self.friction.as_ref().map(|(up, _)| {
+            let up = match up {
+                FrictionUp::Nuisance(i) => FrictionUp::Nuisance(*i),
+                FrictionUp::Own(_) => FrictionUp::Own(next()),
+            };
+            (up, next())
+        });
+        Replays {
+            base,
+            starts,
+            back_velocity,
+            nuisance,
+            friction,
+            start: next(),
+            fine: next(),
+        }
+    }
+
+    /// `f` of every item, in parallel.
+    fn par_map<U: Send>(&self, f: impl Fn(&T) -> U + Sync) -> Replays<U> {
+        self.refill(self.items().into_par_iter().map(&f).collect())
+    }
+
+    /// `f` of every item and the same item of `other` (the same shape), in parallel.
+    fn zip_par_map<V: Sync, U: Send>(
+        &self,
+        other: &Replays<V>,
+        f: impl Fn(&T, &V) -> U + Sync,
+    ) -> Replays<U> {
+        let pairs: Vec<(&T, &V)> = self.items().into_iter().zip(other.items()).collect();
+        self.refill(pairs.into_par_iter().map(|(a, b)| f(a, b)).collect())
+    }
+}
+
+/// `model`'s multiple-shooting replay of samples `0..n` on horizons of `samples`
+/// (`closed` or on the recorded command), the segments that start where one of
+/// `longer`'s (its horizon and replay of the same samples, a multiple of
+/// `samples`) starts copied from it: that segment's beginning, the same start
+/// state, model, options and input.
+pub(crate) fn predict_from(
+    data: &Data,
+    model: &Model,
+    (samples, closed): (usize, bool),
+    (n, o): (usize, Opts),
+    longer: Option<(usize, &Prediction)>,
+) -> Prediction {
+    let n = n.min(data.len());
+    let h = samples.max(1);
+    let method = Method::Shooting { horizon: h, closed };
+    let Some((g, q)) = longer.filter(|(g, q)| *g > 0 && q.start == 0 && q.x.len() == n) else {
+        return predict(data, model, method, 0..n, o);
+    };
+    let copied = |seg: usize| (seg * h).is_multiple_of(g);
+    let mut p = predict_segments(data, model, method, 0..n, o, &|seg| !copied(seg));
+    for s in (0..n).step_by(h).filter(|&s| copied(s / h)) {
+        let end = (s + h).min(n);
+        p.x[s..end].copy_from_slice(&q.x[s..end]);
+        p.theta[s..end].copy_from_slice(&q.theta[s..end]);
+        p.u[s..end].copy_from_slice(&q.u[s..end]);
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        p.finite &= finite(&q.x[s..end]) && finite(&q.theta[s..end]);
+    }
+    p
 }
 
 /// The ladder of horizons (s).
@@ -274,6 +420,63 @@ impl Horizon {
         closed: bool,
         basis: Basis,
     ) -> Self {
+        let method = Method::Shooting {
+            horizon: samples,
+            closed,
+        };
+        let replays = Replays::of(data, nominal, o, closed, basis)
+            .par_map(|(m, po)| predict(data, m, method, 0..data.len(), *po));
+        Self::from_replays(data, (samples, split, stride), closed, replays)
+    }
+
+    /// The rungs `samples` (each a multiple of the next, longest first or not) of
+    /// one drive, built as [`Horizon::with_loop`] builds each. A segment of a
+    /// shorter rung that starts where one of the next longer rung starts is that
+    /// segment's beginning (the same start state, model, options and input), so it
+    /// is copied from the longer rung's replay rather than replayed again: a
+    /// doubling ladder replays the run once for its longest rung and half of it for
+    /// each of the others.
+    pub fn rungs(
+        data: &Data,
+        nominal: &Model,
+        samples: &[usize],
+        (split, stride): (usize, usize),
+        o: Opts,
+        closed: bool,
+    ) -> Vec<Self> {
+        let specs = Replays::of(data, nominal, o, closed, Basis::Declared);
+        let mut order: Vec<usize> = (0..samples.len()).collect();
+        order.sort_by_key(|&i| std::cmp::Reverse(samples[i]));
+        let mut built: Vec<Option<Self>> = vec![None; samples.len()];
+        let mut longer: Option<(usize, Replays<Prediction>)> = None;
+        for i in order {
+            let h = samples[i].max(1);
+            let donor = longer.as_ref().filter(|(g, _)| g % h == 0);
+            let replays = match donor {
+                Some((g, preds)) => specs.zip_par_map(preds, |(m, po), q| {
+                    predict_from(data, m, (h, closed), (data.len(), *po), Some((*g, q)))
+                }),
+                None => specs
+                    .par_map(|(m, po)| predict_from(data, m, (h, closed), (data.len(), *po), None)),
+            };
+            built[i] = Some(Self::from_replays(
+                data,
+                (h, split, stride),
+                closed,
+                replays.clone(),
+            ));
+            longer = Some((h, replays));
+        }
+        built.into_iter().flatten().collect()
+    }
+
+    /// The horizon from the declared model's replays on it.
+    fn from_replays(
+        data: &Data,
+        (samples, split, stride): (usize, usize, usize),
+        closed: bool,
+        replays: Replays<Prediction>,
+    ) -> Self {
         let n = data.len();
         let method = Method::Shooting {
             horizon: samples,
@@ -289,63 +492,28 @@ impl Horizon {
                     .max(1e-9)
             })
             .collect();
-        let base = predict(data, nominal, method, 0..n, o);
-        let sig = state_sigmas(data);
-        let perturbed: Vec<Prediction> = sig
-            .iter()
-            .map(|d| {
-                predict(
-                    data,
-                    nominal,
-                    method,
-                    0..n,
-                    Opts {
-                        start_delta: *d,
-                        ..o
-                    },
-                )
-            })
-            .collect();
-        let nuis_models = nuisance_models(data, nominal, basis);
-        let nuis: Vec<Prediction> = nuis_models
-            .iter()
-            .map(|m| predict(data, m, method, 0..n, o))
-            .collect();
+        let Replays {
+            base,
+            starts: perturbed,
+            back_velocity: minus_v,
+            nuisance: nuis,
+            friction,
+            start,
+            fine,
+        } = replays;
+        let sig_len = perturbed.len();
         // The same moves the other way (the module's text): where the replay is
         // linear in them the two differences cancel, where the cart sticks or
-        // breaks away they do not.
-        let back: Vec<(Prediction, Prediction)> = {
-            let minus_v = predict(
-                data,
-                nominal,
-                method,
-                0..n,
-                Opts {
-                    start_delta: sig[1].map(|v| -v),
-                    ..o
-                },
-            );
-            if closed {
-                vec![(perturbed[1].clone(), minus_v)]
-            } else {
-                // The friction moved up by its tolerance is one of the nuisance
-                // models: its replay is already there.
-                let up = friction_moved(nominal, TOLERANCES.friction);
-                let plus_f = match nuis_models.iter().position(|m| *m == up) {
-                    Some(i) => nuis[i].clone(),
-                    None => predict(data, &up, method, 0..n, o),
-                };
-                let minus_f = predict(
-                    data,
-                    &friction_moved(nominal, -TOLERANCES.friction),
-                    method,
-                    0..n,
-                    o,
-                );
-                vec![(perturbed[1].clone(), minus_v), (plus_f, minus_f)]
-            }
-        };
-        let (start, fine) = floor_probes(data, nominal, method, o);
+        // breaks away they do not. Open loop, the friction moved up by its
+        // tolerance is the nuisance move that moves all of it, when there is one.
+        let mut back: Vec<(Prediction, Prediction)> = vec![(perturbed[1].clone(), minus_v)];
+        if let Some((up, down)) = friction {
+            let up = match up {
+                FrictionUp::Nuisance(i) => nuis[i].clone(),
+                FrictionUp::Own(p) => p,
+            };
+            back.push((up, down));
+        }
         let mut segs = Vec::new();
         for (s, end) in clear_of_end_stops(data, segment_bounds(n, samples, split)) {
             let rows: Vec<usize> = (s..end).step_by(stride.max(1)).collect();
@@ -371,12 +539,12 @@ impl Horizon {
             let j = sensitivities(&base, &perturbed, &signals, &rows, &w, &meas);
             let sc = stride.max(1) as f64;
             let mut a = j.transpose() * &j * sc;
-            for i in 0..sig.len() {
+            for i in 0..sig_len {
                 a[(i, i)] += 1.0;
             }
             let k = match a.try_inverse() {
                 Some(inv) => inv * j.transpose() * sc,
-                None => DMatrix::zeros(sig.len(), m),
+                None => DMatrix::zeros(sig_len, m),
             };
             let g = sensitivities(&base, &nuis, &signals, &rows, &w, &meas);
             let pg = &g - &j * (&k * &g);

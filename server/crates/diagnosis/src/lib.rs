@@ -439,22 +439,22 @@ impl Setup {
             // approach to closed-loop identification, Ljung, System Identification,
             // 2nd ed., sec. 13.4).
             let closed = data.controller.is_some();
-            let mut specs: Vec<(usize, bool)> = hs.iter().map(|&h| (h, closed)).collect();
-            if closed {
-                specs.extend(
-                    hs.iter()
-                        .filter(|&&h| {
-                            let s = h as f64 * data.dt;
-                            (horizons::SHORTEST_USED_S - 1e-9..=horizons::LONGEST_OPEN_S + 1e-9)
-                                .contains(&s)
-                        })
-                        .map(|&h| (h, false)),
-                );
-            }
-            setup.ladder = specs
-                .par_iter()
-                .map(|&(h, c)| Horizon::with_loop(data, &nominal, h, split, stride, ropts, c))
+            let open: Vec<usize> = hs
+                .iter()
+                .copied()
+                .filter(|&h| {
+                    let s = h as f64 * data.dt;
+                    closed
+                        && (horizons::SHORTEST_USED_S - 1e-9..=horizons::LONGEST_OPEN_S + 1e-9)
+                            .contains(&s)
+                })
                 .collect();
+            let rungs = |samples: &[usize], c: bool| {
+                Horizon::rungs(data, &nominal, samples, (split, stride), ropts, c)
+            };
+            let (mut ladder, open) = rayon::join(|| rungs(&hs, closed), || rungs(&open, false));
+            ladder.extend(open);
+            setup.ladder = ladder;
             setup.used = horizons::used(&setup.ladder, data.dt);
             setup.short = horizons::shortest(&setup.ladder, data.dt);
         }
@@ -680,7 +680,7 @@ fn split_horizons(data: &Data, setup: &Setup, nominal: &Model) -> Vec<Horizon> {
 
 /// A model's held-out score (floors, RMS over the horizons) on `horizons`.
 fn score_on(prob: &Problem, horizons: &[Horizon], model: &Model) -> f64 {
-    let per: Vec<Vec<(Signal, f64)>> = horizons.iter().map(|h| prob.held_on(h, model)).collect();
+    let per = prob.held_on_all(horizons, model);
     select::horizons_score(&per, horizons)
 }
 

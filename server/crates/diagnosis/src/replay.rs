@@ -15,6 +15,7 @@
 //! comparison with the quantised recording carries the quantisation error once.
 
 use super::data::{Data, Signal};
+use rayon::prelude::*;
 use rt_loop::actuator::Actuator;
 use rt_loop::controller::{Controller, StateFeedback};
 use rt_loop::effects::Effects;
@@ -145,7 +146,7 @@ pub fn predict_segments(
     method: Method,
     range: Range<usize>,
     o: Opts,
-    keep: &dyn Fn(usize) -> bool,
+    keep: &(dyn Fn(usize) -> bool + Sync),
 ) -> Prediction {
     let range = range.start.min(data.len())..range.end.min(data.len());
     let mut out = Prediction {
@@ -159,18 +160,38 @@ pub fn predict_segments(
         Method::ClosedLoop => run(data, model, 0, range.clone(), true, o, &mut out),
         Method::Shooting { horizon, closed } => {
             let h = horizon.max(1);
-            let mut s = (range.start / h) * h;
-            while s < range.end {
-                let seg = range.start.max(s)..range.end.min(s + h);
-                if keep(s / h) {
-                    run(data, model, s, seg, closed, o, &mut out);
-                } else {
+            let starts: Vec<usize> = ((range.start / h) * h..range.end).step_by(h).collect();
+            // The segments are independent replays: in parallel, so that a fit
+            // whose evaluations follow one another still keeps every core busy.
+            let one = |&s: &usize| {
+                keep(s / h).then(|| {
+                    let seg = range.start.max(s)..range.end.min(s + h);
+                    let mut part = Prediction {
+                        start: seg.start,
+                        finite: true,
+                        ..Prediction::default()
+                    };
+                    run(data, model, s, seg, closed, o, &mut part);
+                    part
+                })
+            };
+            let parts: Vec<Option<Prediction>> = starts.par_iter().map(one).collect();
+            for (&s, part) in starts.iter().zip(parts) {
+                let len = range.end.min(s + h) - range.start.max(s);
+                match part {
+                    Some(p) => {
+                        out.finite &= p.finite;
+                        out.x.extend(p.x);
+                        out.theta.extend(p.theta);
+                        out.u.extend(p.u);
+                    }
                     // Not replayed: held as not-a-number, which no residual uses.
-                    for v in [&mut out.x, &mut out.theta, &mut out.u] {
-                        v.resize(v.len() + seg.len(), f64::NAN);
+                    None => {
+                        for v in [&mut out.x, &mut out.theta, &mut out.u] {
+                            v.resize(v.len() + len, f64::NAN);
+                        }
                     }
                 }
-                s += h;
             }
         }
     }

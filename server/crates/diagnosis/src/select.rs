@@ -7,7 +7,7 @@
 use super::candidates::{apply, structural_look_alike, Candidate, Param};
 use super::data::{Data, Signal};
 use super::fit::{fit, Budget, Grid, EXTRA_STARTS};
-use super::horizons::Horizon;
+use super::horizons::{predict_from, Horizon};
 use super::noise::rms_error;
 use super::replay::{predict, predict_segments, Method, Model, Opts, Prediction};
 use rayon::prelude::*;
@@ -248,9 +248,41 @@ impl Problem<'_> {
     /// part: the declared parameters are parameters, the start states are states
     /// (refined on every segment, held out or not).
     fn held_out_horizons(&self, model: &Model) -> Vec<Vec<(Signal, f64)>> {
-        self.horizons
+        self.held_on_all(&self.horizons, model)
+    }
+
+    /// Held-out RMS per signal (m, rad) of `model` on each of `horizons`, the
+    /// nuisance fitted on the training part. A segment that starts where one of a
+    /// longer horizon with the same drive starts is copied from that one's replay.
+    pub fn held_on_all(&self, horizons: &[Horizon], model: &Model) -> Vec<Vec<(Signal, f64)>> {
+        let mut order: Vec<usize> = (0..horizons.len()).collect();
+        order.sort_by_key(|&i| std::cmp::Reverse(horizons[i].samples));
+        let mut preds: Vec<Option<Prediction>> = vec![None; horizons.len()];
+        for (rank, &i) in order.iter().enumerate() {
+            let h = &horizons[i];
+            let donor = order[..rank].iter().find_map(|&j| {
+                let g = &horizons[j];
+                let fits = g.samples > h.samples
+                    && g.closed() == h.closed()
+                    && g.samples.is_multiple_of(h.samples.max(1));
+                fits.then(|| preds[j].as_ref().map(|p| (g.samples, p)))
+                    .flatten()
+            });
+            preds[i] = Some(predict_from(
+                self.data,
+                model,
+                (h.samples, h.closed()),
+                (self.held.end, self.opts),
+                donor,
+            ));
+        }
+        horizons
             .iter()
-            .map(|h| self.held_on(h, model))
+            .zip(preds)
+            .map(|(h, p)| match p {
+                Some(p) => self.held_with(h, &p),
+                None => self.held_on(h, model),
+            })
             .collect()
     }
 
@@ -258,8 +290,13 @@ impl Problem<'_> {
     /// fitted on the training part.
     pub fn held_on(&self, h: &Horizon, model: &Model) -> Vec<(Signal, f64)> {
         let p = predict(self.data, model, h.method, 0..self.held.end, self.opts);
-        let nu = h.nuisance(self.data, &p, self.train.clone());
-        let e = h.rms_with(self.data, &p, self.held.clone(), &nu);
+        self.held_with(h, &p)
+    }
+
+    /// As [`Problem::held_on`], from the replay `p` of samples `0..held.end`.
+    fn held_with(&self, h: &Horizon, p: &Prediction) -> Vec<(Signal, f64)> {
+        let nu = h.nuisance(self.data, p, self.train.clone());
+        let e = h.rms_with(self.data, p, self.held.clone(), &nu);
         self.floors.iter().map(|(s, _)| *s).zip(e).collect()
     }
 
