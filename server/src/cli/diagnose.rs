@@ -236,7 +236,7 @@ fn benchmark(
                         s.seed,
                         s.verdict,
                         s.found,
-                        s.top1,
+                        s.right(),
                         s.param_error.iter().map(|e| format!("{e:.2}")).collect::<Vec<_>>(),
                         s.improvement,
                         s.seconds
@@ -247,16 +247,7 @@ fn benchmark(
         }
         for &kind in &kinds {
             let of: Vec<_> = scores.iter().filter(|s| s.kind == kind).cloned().collect();
-            let right = of
-                .iter()
-                .filter(|s| {
-                    if s.truth.len() == 2 {
-                        s.all_found
-                    } else {
-                        s.top1
-                    }
-                })
-                .count();
+            let right = of.iter().filter(|s| s.right()).count();
             println!("{:<12} {right}/{} right", kind.name(), of.len());
         }
         let sum = generator::summarise(&scores);

@@ -576,6 +576,18 @@ pub struct CaseScore {
     pub seconds: f64,
 }
 
+impl CaseScore {
+    /// Right by the benchmark's criterion for the case: a pair has both effects
+    /// named, anything else its first effect named first (or the verdict it asks).
+    pub fn right(&self) -> bool {
+        if self.truth.len() == 2 {
+            self.all_found
+        } else {
+            self.top1
+        }
+    }
+}
+
 fn neutral(effect: &str, p: &RigParams) -> f64 {
     match effect {
         "force_gain_error" => 1.0,
