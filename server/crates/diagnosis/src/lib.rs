@@ -89,6 +89,12 @@ pub const ROBUST_SCALE: f64 = 3.0;
 /// mismatch, explained or not.
 pub const SIGNIFICANCE: f64 = 4.0;
 
+/// The most, in tolerances of any declared parameter, that the verdict's
+/// split-friction check may move the declared model of an open-loop recording and
+/// still veto: the tolerances are bounds, and under the unit Gaussian prior two of
+/// them are already rare.
+pub const PLAUSIBLE_NUISANCE: f64 = 2.0;
+
 /// A nominal error above this many noise floors is a mismatch when an effect
 /// explains it on the held-out part (the floor is an estimate: a perfect model's
 /// replay scores about 1-2.5 of them).
@@ -199,6 +205,17 @@ pub fn diagnose(
         let before = score_on(&prob, &hs, &prob.nominal);
         (hs, before)
     });
+    // Without a controller the check's nuisance is well conditioned, and a fit that
+    // needs the declared parameters beyond their tolerances to match is no
+    // evidence that they explain the miss: then the check does not veto (the
+    // generator's open-loop cart forcing with a 1.12 N force offset, which the
+    // check took up by moving the friction's two directions apart by 4 tolerances
+    // and the cart mass by 3.5). With the controller in the loop the linearised
+    // nuisance is ill-conditioned (14-94 tolerances on clean generated runs), so
+    // there the check always counts.
+    let moved_apart = moved_apart.filter(|(hs, _)| {
+        data.controller.is_some() || nuisance_within(&prob, hs, PLAUSIBLE_NUISANCE)
+    });
     let beyond_noise = beyond_noise
         && moved_apart
             .as_ref()
@@ -216,6 +233,9 @@ pub fn diagnose(
                 let model = prob.model(&cands, &first.model.terms);
                 let (before, after) = match &moved_apart {
                     Some((hs, before)) => (*before, score_on(&prob, hs, &model)),
+                    // Refined horizons whose check did not count: the search's own
+                    // held-out scores.
+                    None if !prob.horizons.is_empty() => (sel.nominal.score, first.model.score),
                     None => {
                         let p = predict(&data, &model, method, 0..n, ropts);
                         let within = WithinTolerances::new(&prob, &nominal_full, &moves);
@@ -676,6 +696,21 @@ fn split_horizons(data: &Data, setup: &Setup, nominal: &Model) -> Vec<Horizon> {
             setup.ladder[i].widened(data, nominal, setup.opts, horizons::Basis::SplitFriction)
         })
         .collect()
+}
+
+/// Whether the declared model's nuisance fitted on the training part of every one
+/// of `horizons` keeps each declared parameter within `limit` tolerances.
+fn nuisance_within(prob: &Problem, horizons: &[Horizon], limit: f64) -> bool {
+    horizons.iter().all(|h| {
+        let p = predict(
+            prob.data,
+            &prob.nominal,
+            h.method,
+            0..prob.held.end,
+            prob.opts,
+        );
+        h.nuisance(prob.data, &p, prob.train.clone()).amax() <= limit
+    })
 }
 
 /// A model's held-out score (floors, RMS over the horizons) on `horizons`.

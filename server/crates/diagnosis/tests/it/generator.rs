@@ -239,6 +239,28 @@ fn a_loop_that_ends_at_its_end_stop_is_diagnosed_before_it() {
     assert!(truth.contains(&first.effect.as_str()), "{}", r.summary());
 }
 
+/// The generator's open-loop cart forcing with a 1.12 N force offset (no nuisance):
+/// the verdict's split-friction check matched it only by moving the friction's two
+/// directions apart by 4 tolerances and the cart mass by 3.5, and so called the run
+/// `no_significant_mismatch`; such a move does not veto, and the offset is found.
+#[test]
+fn a_check_that_needs_the_parameters_beyond_their_tolerances_does_not_veto() {
+    use diagnosis::report::Verdict;
+    let case = exact_case(1004, Kind::CartForcing, 1);
+    let truth = &case.effects[0];
+    assert_eq!(truth.effect, "force_offset");
+    let out = diagnosed(&case);
+    let r = &out.report;
+    assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
+    let first = r.diagnosis.first().expect("a finding");
+    assert_eq!(first.effect, "force_offset", "{}", r.summary());
+    let (want, got) = (truth.parameters["offset_n"], first.parameters["offset_n"]);
+    assert!(
+        (got - want).abs() <= 0.25 * want.abs(),
+        "offset {got} N, truth {want} N"
+    );
+}
+
 /// The generator's open-loop cart forcing with a 0.63 kg effective cart mass and
 /// 2.1 N of Coulomb friction: a dead zone of 2.1 N explains most of it alone, more
 /// than the friction does, and nothing adds enough to it; the search from the
