@@ -426,7 +426,7 @@ impl Horizon {
         };
         let replays = Replays::of(data, nominal, o, closed, basis)
             .par_map(|(m, po)| predict(data, m, method, 0..data.len(), *po));
-        Self::from_replays(data, (samples, split, stride), closed, replays)
+        Self::from_replays(data, (samples, split, stride), closed, &replays)
     }
 
     /// The rungs `samples` (each a multiple of the next, longest first or not) of
@@ -463,7 +463,7 @@ impl Horizon {
                 data,
                 (h, split, stride),
                 closed,
-                replays.clone(),
+                &replays,
             ));
             longer = Some((h, replays));
         }
@@ -475,7 +475,7 @@ impl Horizon {
         data: &Data,
         (samples, split, stride): (usize, usize, usize),
         closed: bool,
-        replays: Replays<Prediction>,
+        replays: &Replays<Prediction>,
     ) -> Self {
         let n = data.len();
         let method = Method::Shooting {
@@ -506,10 +506,10 @@ impl Horizon {
         // linear in them the two differences cancel, where the cart sticks or
         // breaks away they do not. Open loop, the friction moved up by its
         // tolerance is the nuisance move that moves all of it, when there is one.
-        let mut back: Vec<(Prediction, Prediction)> = vec![(perturbed[1].clone(), minus_v)];
+        let mut back: Vec<(&Prediction, &Prediction)> = vec![(&perturbed[1], minus_v)];
         if let Some((up, down)) = friction {
             let up = match up {
-                FrictionUp::Nuisance(i) => nuis[i].clone(),
+                FrictionUp::Nuisance(i) => &nuis[*i],
                 FrictionUp::Own(p) => p,
             };
             back.push((up, down));
@@ -536,7 +536,7 @@ impl Horizon {
                 let wi = meas[si] / (meas[si] * meas[si] + c2).sqrt();
                 w[si * rows.len()..(si + 1) * rows.len()].fill(wi);
             }
-            let j = sensitivities(&base, &perturbed, &signals, &rows, &w, &meas);
+            let j = sensitivities(base, perturbed, &signals, &rows, &w, &meas);
             let sc = stride.max(1) as f64;
             let mut a = j.transpose() * &j * sc;
             for i in 0..sig_len {
@@ -546,13 +546,13 @@ impl Horizon {
                 Some(inv) => inv * j.transpose() * sc,
                 None => DMatrix::zeros(sig_len, m),
             };
-            let g = sensitivities(&base, &nuis, &signals, &rows, &w, &meas);
+            let g = sensitivities(base, nuis, &signals, &rows, &w, &meas);
             let pg = &g - &j * (&k * &g);
             let mg = pg * sc;
-            let probes = [&start, &fine]
+            let probes = [start, fine]
                 .into_iter()
-                .chain(&nuis)
-                .map(|p| weighted_rows(&base, p, &signals, &rows, &w, &meas, DIVERGED))
+                .chain(nuis)
+                .map(|p| weighted_rows(base, p, &signals, &rows, &w, &meas, DIVERGED))
                 .collect();
             segs.push(Segment {
                 start: s,
@@ -579,7 +579,7 @@ impl Horizon {
             segs,
         };
         h.measure_floors(data);
-        h.measure_nominal(data, &base);
+        h.measure_nominal(data, base);
         h
     }
 

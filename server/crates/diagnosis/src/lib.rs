@@ -200,11 +200,7 @@ pub fn diagnose(
     // friction is 8 % high, its tolerance, misses by 9.5 floors with the search's
     // nuisance and by 0.5 with them), and below the significance an effect counts
     // only if it takes [`select::SIGNIFICANT_DROP`] of the held-out error with them.
-    let moved_apart = (!prob.horizons.is_empty() && (beyond_noise || explains)).then(|| {
-        let hs = split_horizons(&data, &setup, &prob.nominal);
-        let before = score_on(&prob, &hs, &prob.nominal);
-        (hs, before)
-    });
+    //
     // Without a controller the check's nuisance is well conditioned, and a fit that
     // needs the declared parameters beyond their tolerances to match is no
     // evidence that they explain the miss: then the check does not veto (the
@@ -213,9 +209,18 @@ pub fn diagnose(
     // and the cart mass by 3.5). With the controller in the loop the linearised
     // nuisance is ill-conditioned (14-94 tolerances on clean generated runs), so
     // there the check always counts.
-    let moved_apart = moved_apart.filter(|(hs, _)| {
-        data.controller.is_some() || nuisance_within(&prob, hs, PLAUSIBLE_NUISANCE)
-    });
+    let moved_apart = (!prob.horizons.is_empty() && (beyond_noise || explains))
+        .then(|| {
+            let hs = split_horizons(&data, &setup, &prob.nominal);
+            let preds = prob.predict_on(&hs, &prob.nominal);
+            let counts = data.controller.is_some()
+                || hs.iter().zip(&preds).all(|(h, p)| {
+                    h.nuisance(&data, p, prob.train.clone()).amax() <= PLAUSIBLE_NUISANCE
+                });
+            let before = select::horizons_score(&prob.held_from(&hs, &preds), &hs);
+            counts.then_some((hs, before))
+        })
+        .flatten();
     let beyond_noise = beyond_noise
         && moved_apart
             .as_ref()
@@ -696,21 +701,6 @@ fn split_horizons(data: &Data, setup: &Setup, nominal: &Model) -> Vec<Horizon> {
             setup.ladder[i].widened(data, nominal, setup.opts, horizons::Basis::SplitFriction)
         })
         .collect()
-}
-
-/// Whether the declared model's nuisance fitted on the training part of every one
-/// of `horizons` keeps each declared parameter within `limit` tolerances.
-fn nuisance_within(prob: &Problem, horizons: &[Horizon], limit: f64) -> bool {
-    horizons.iter().all(|h| {
-        let p = predict(
-            prob.data,
-            &prob.nominal,
-            h.method,
-            0..prob.held.end,
-            prob.opts,
-        );
-        h.nuisance(prob.data, &p, prob.train.clone()).amax() <= limit
-    })
 }
 
 /// A model's held-out score (floors, RMS over the horizons) on `horizons`.

@@ -252,9 +252,24 @@ impl Problem<'_> {
     }
 
     /// Held-out RMS per signal (m, rad) of `model` on each of `horizons`, the
-    /// nuisance fitted on the training part. A segment that starts where one of a
-    /// longer horizon with the same drive starts is copied from that one's replay.
+    /// nuisance fitted on the training part.
     pub fn held_on_all(&self, horizons: &[Horizon], model: &Model) -> Vec<Vec<(Signal, f64)>> {
+        self.held_from(horizons, &self.predict_on(horizons, model))
+    }
+
+    /// As [`Problem::held_on_all`], from the replays `preds` ([`Problem::predict_on`]).
+    pub fn held_from(&self, horizons: &[Horizon], preds: &[Prediction]) -> Vec<Vec<(Signal, f64)>> {
+        horizons
+            .iter()
+            .zip(preds)
+            .map(|(h, p)| self.held_with(h, p))
+            .collect()
+    }
+
+    /// `model`'s replays of samples `0..held.end` on each of `horizons`. A segment
+    /// that starts where one of a longer horizon with the same drive starts is
+    /// copied from that one's replay.
+    pub fn predict_on(&self, horizons: &[Horizon], model: &Model) -> Vec<Prediction> {
         let mut order: Vec<usize> = (0..horizons.len()).collect();
         order.sort_by_key(|&i| std::cmp::Reverse(horizons[i].samples));
         let mut preds: Vec<Option<Prediction>> = vec![None; horizons.len()];
@@ -276,14 +291,7 @@ impl Problem<'_> {
                 donor,
             ));
         }
-        horizons
-            .iter()
-            .zip(preds)
-            .map(|(h, p)| match p {
-                Some(p) => self.held_with(h, &p),
-                None => self.held_on(h, model),
-            })
-            .collect()
+        preds.into_iter().flatten().collect()
     }
 
     /// Held-out RMS per signal (m, rad) of `model` on horizon `h`, the nuisance
