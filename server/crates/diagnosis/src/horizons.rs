@@ -225,33 +225,75 @@ impl<T: Sync> Replays<T> {
     }
 }
 
-/// `model`'s multiple-shooting replay of samples `0..n` on horizons of `samples`
-/// (`closed` or on the recorded command), the segments that start where one of
-/// `longer`'s (its horizon and replay of the same samples, a multiple of
-/// `samples`) starts copied from it: that segment's beginning, the same start
-/// state, model, options and input.
-pub(crate) fn predict_from(
+/// A longer horizon's replay, whose segments begin those of a shorter horizon
+/// with the same drive that start where they start.
+pub(crate) struct Donor<'a> {
+    /// Its horizon (samples).
+    pub samples: usize,
+    /// Its drive: the declared controller in the loop, or the recorded command.
+    pub closed: bool,
+    pub replay: &'a Prediction,
+    /// Which of its segments were replayed (the others are not-a-number).
+    pub replayed: &'a (dyn Fn(usize) -> bool + Sync),
+}
+
+impl Donor<'_> {
+    /// Whether it holds samples `part` of the segment of a horizon of `h` samples
+    /// (drive `closed`) that starts at sample `start`: one of its own replayed
+    /// segments starts there and covers them.
+    fn holds(&self, (h, closed): (usize, bool), start: usize, part: &Range<usize>) -> bool {
+        let g = self.samples.max(1);
+        let q = self.replay;
+        g > h
+            && self.closed == closed
+            && start.is_multiple_of(g)
+            && (self.replayed)(start / g)
+            && q.start <= part.start
+            && part.end <= q.start + q.x.len()
+    }
+}
+
+/// Every segment replayed.
+pub(crate) fn all_segments(_: usize) -> bool {
+    true
+}
+
+/// `model`'s multiple-shooting replay of samples `range` on horizons of `samples`
+/// (`closed` or on the recorded command), of the segments `keep` keeps (the others
+/// not-a-number). A segment that starts where a replayed segment of one of the
+/// `donors` starts is that segment's beginning (the same start state, model,
+/// options and input), so it is copied from the donor rather than replayed again.
+pub(crate) fn predict_sharing(
     data: &Data,
     model: &Model,
     (samples, closed): (usize, bool),
-    (n, o): (usize, Opts),
-    longer: Option<(usize, &Prediction)>,
+    (range, o): (Range<usize>, Opts),
+    keep: &(dyn Fn(usize) -> bool + Sync),
+    donors: &[Donor],
 ) -> Prediction {
-    let n = n.min(data.len());
+    let range = range.start.min(data.len())..range.end.min(data.len());
     let h = samples.max(1);
-    let method = Method::Shooting { horizon: h, closed };
-    let Some((g, q)) = longer.filter(|(g, q)| *g > 0 && q.start == 0 && q.x.len() == n) else {
-        return predict(data, model, method, 0..n, o);
+    let part = |seg: usize| range.start.max(seg * h)..range.end.min((seg + 1) * h);
+    let donor = |seg: usize| {
+        donors
+            .iter()
+            .find(|d| d.holds((h, closed), seg * h, &part(seg)))
     };
-    let copied = |seg: usize| (seg * h).is_multiple_of(g);
-    let mut p = predict_segments(data, model, method, 0..n, o, &|seg| !copied(seg));
-    for s in (0..n).step_by(h).filter(|&s| copied(s / h)) {
-        let end = (s + h).min(n);
-        p.x[s..end].copy_from_slice(&q.x[s..end]);
-        p.theta[s..end].copy_from_slice(&q.theta[s..end]);
-        p.u[s..end].copy_from_slice(&q.u[s..end]);
+    let method = Method::Shooting { horizon: h, closed };
+    let replayed = |seg: usize| keep(seg) && donor(seg).is_none();
+    let mut p = predict_segments(data, model, method, range.clone(), o, &replayed);
+    for seg in range.start / h..range.end.div_ceil(h) {
+        let Some(d) = donor(seg).filter(|_| keep(seg)) else {
+            continue;
+        };
+        let (part, q) = (part(seg), d.replay);
+        let (a, b) = (part.start - p.start, part.start - q.start);
+        let len = part.len();
+        for (dst, src) in [(&mut p.x, &q.x), (&mut p.theta, &q.theta), (&mut p.u, &q.u)] {
+            dst[a..a + len].copy_from_slice(&src[b..b + len]);
+        }
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-        p.finite &= finite(&q.x[s..end]) && finite(&q.theta[s..end]);
+        p.finite &= finite(&q.x[b..b + len]) && finite(&q.theta[b..b + len]);
     }
     p
 }
@@ -451,13 +493,24 @@ impl Horizon {
         let mut longer: Option<(usize, Replays<Prediction>)> = None;
         for i in order {
             let h = samples[i].max(1);
-            let donor = longer.as_ref().filter(|(g, _)| g % h == 0);
-            let replays = match donor {
-                Some((g, preds)) => specs.zip_par_map(preds, |(m, po), q| {
-                    predict_from(data, m, (h, closed), (data.len(), *po), Some((*g, q)))
-                }),
-                None => specs
-                    .par_map(|(m, po)| predict_from(data, m, (h, closed), (data.len(), *po), None)),
+            // The next longer rung's replay of the same variant is the donor.
+            let replay = |(m, po): &(Model, Opts), q: Option<&Prediction>| {
+                let donors: Vec<Donor> = longer
+                    .iter()
+                    .zip(q)
+                    .map(|((g, _), replay)| Donor {
+                        samples: *g,
+                        closed,
+                        replay,
+                        replayed: &all_segments,
+                    })
+                    .collect();
+                let o = (0..data.len(), *po);
+                predict_sharing(data, m, (h, closed), o, &all_segments, &donors)
+            };
+            let replays = match &longer {
+                Some((_, preds)) => specs.zip_par_map(preds, |s, q| replay(s, Some(q))),
+                None => specs.par_map(|s| replay(s, None)),
             };
             built[i] = Some(Self::from_replays(
                 data,

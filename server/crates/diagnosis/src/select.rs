@@ -7,7 +7,7 @@
 use super::candidates::{apply, structural_look_alike, Candidate, Param};
 use super::data::{Data, Signal};
 use super::fit::{fit, Budget, Grid, EXTRA_STARTS};
-use super::horizons::{predict_from, Horizon};
+use super::horizons::{all_segments, predict_sharing, Donor, Horizon};
 use super::noise::rms_error;
 use super::replay::{predict, predict_segments, Method, Model, Opts, Prediction};
 use rayon::prelude::*;
@@ -203,35 +203,31 @@ impl Problem<'_> {
         for &i in &order {
             let h = &self.horizons[i];
             let idx = h.fit_segments(train.clone());
-            // The longer horizon (already replayed) whose segment starts this one's.
-            let donor = |seg: usize| -> Option<(usize, usize)> {
-                let start = seg * h.samples;
-                order.iter().find_map(|&j| {
-                    let (g, (gidx, _)) = (&self.horizons[j], done[j].as_ref()?);
-                    let fits = g.samples > h.samples
-                        && g.closed() == h.closed()
-                        && start.is_multiple_of(g.samples)
-                        && gidx.binary_search(&(start / g.samples)).is_ok();
-                    fits.then_some((j, start))
+            let replayed: Vec<_> = done
+                .iter()
+                .enumerate()
+                .filter_map(|(j, d)| d.as_ref().map(|(gidx, q)| (&self.horizons[j], gidx, q)))
+                .map(|(g, gidx, q)| (g, q, move |seg: usize| gidx.binary_search(&seg).is_ok()))
+                .collect();
+            let donors: Vec<Donor> = replayed
+                .iter()
+                .map(|(g, q, r)| Donor {
+                    samples: g.samples,
+                    closed: g.closed(),
+                    replay: q,
+                    replayed: r,
                 })
-            };
-            let keep = |seg: usize| idx.binary_search(&seg).is_ok() && donor(seg).is_none();
-            let mut p =
-                predict_segments(self.data, model, h.method, train.clone(), self.opts, &keep);
-            for &seg in &idx {
-                if let Some((j, start)) = donor(seg) {
-                    let Some((_, q)) = done[j].as_ref() else {
-                        continue;
-                    };
-                    let end = (start + h.samples).min(train.end);
-                    for (dst, src) in [(&mut p.x, &q.x), (&mut p.theta, &q.theta), (&mut p.u, &q.u)]
-                    {
-                        let (a, b) = (start - p.start, start - q.start);
-                        dst[a..a + (end - start)].copy_from_slice(&src[b..b + (end - start)]);
-                    }
-                    p.finite &= q.finite;
-                }
-            }
+                .collect();
+            let keep = |seg: usize| idx.binary_search(&seg).is_ok();
+            let drive = (h.samples, h.closed());
+            let p = predict_sharing(
+                self.data,
+                model,
+                drive,
+                (train.clone(), self.opts),
+                &keep,
+                &donors,
+            );
             done[i] = Some((idx, p));
         }
         self.horizons
@@ -273,23 +269,24 @@ impl Problem<'_> {
         let mut order: Vec<usize> = (0..horizons.len()).collect();
         order.sort_by_key(|&i| std::cmp::Reverse(horizons[i].samples));
         let mut preds: Vec<Option<Prediction>> = vec![None; horizons.len()];
-        for (rank, &i) in order.iter().enumerate() {
+        for &i in &order {
             let h = &horizons[i];
-            let donor = order[..rank].iter().find_map(|&j| {
-                let g = &horizons[j];
-                let fits = g.samples > h.samples
-                    && g.closed() == h.closed()
-                    && g.samples.is_multiple_of(h.samples.max(1));
-                fits.then(|| preds[j].as_ref().map(|p| (g.samples, p)))
-                    .flatten()
-            });
-            preds[i] = Some(predict_from(
-                self.data,
-                model,
-                (h.samples, h.closed()),
-                (self.held.end, self.opts),
-                donor,
-            ));
+            let donors: Vec<Donor> = horizons
+                .iter()
+                .zip(&preds)
+                .filter_map(|(g, q)| {
+                    q.as_ref().map(|replay| Donor {
+                        samples: g.samples,
+                        closed: g.closed(),
+                        replay,
+                        replayed: &all_segments,
+                    })
+                })
+                .collect();
+            let drive = (h.samples, h.closed());
+            let range = (0..self.held.end, self.opts);
+            let p = predict_sharing(self.data, model, drive, range, &all_segments, &donors);
+            preds[i] = Some(p);
         }
         preds.into_iter().flatten().collect()
     }
