@@ -1075,6 +1075,30 @@ pub fn nuisance_models(data: &Data, nominal: &Model, basis: Basis) -> Vec<Model>
     out
 }
 
+/// Each declared parameter's move (tolerance units) that the nuisance `nu` of
+/// `basis` ([`nuisance_models`], in its order) makes, to first order. With
+/// [`Basis::SplitFriction`] a cart friction coefficient of one direction is moved
+/// by the common friction move and both splits together: a split of 1.9
+/// tolerances on top of a common move of 0.4 moves one direction's viscous
+/// friction by 2.9 of its own tolerances.
+pub fn parameter_moves(nu: &DVector<f64>, basis: Basis) -> Vec<f64> {
+    let v = nu.as_slice();
+    if basis == Basis::Declared || v.len() < 4 {
+        return v.to_vec();
+    }
+    let (own, splits) = v.split_at(v.len() - 2);
+    let (f, s1, s2) = (own[1], splits[0], splits[1]);
+    let mut out: Vec<f64> = own
+        .iter()
+        .enumerate()
+        .filter(|&(i, _)| i != 1)
+        .map(|(_, m)| *m)
+        .collect();
+    // Coulomb and breakaway of each direction, viscous of each, and `b`.
+    out.extend([f + s1 + s2, f - s1 + s2, f + s1 - s2, f - s1 - s2, f - s2]);
+    out
+}
+
 fn rms(v: &[f64]) -> f64 {
     if v.is_empty() {
         return 0.0;
@@ -1145,4 +1169,31 @@ fn pick(
     idx.truncate(USED);
     idx.sort_unstable();
     idx
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A split of the friction moves each direction's coefficients by the common
+    /// move plus or minus it: what the plausibility of a nuisance is judged on.
+    #[test]
+    fn a_friction_split_moves_each_direction_by_the_sum_of_the_moves() {
+        let nu = DVector::from_vec(vec![0.2, 0.4, 1.9, -0.7]);
+        let declared = parameter_moves(&nu, Basis::Declared);
+        assert_eq!(declared, nu.as_slice());
+        let split = parameter_moves(&nu, Basis::SplitFriction);
+        let want = [
+            0.2,
+            0.4 + 1.9 - 0.7,
+            0.4 - 1.9 - 0.7,
+            0.4 + 1.9 + 0.7,
+            0.4 - 1.9 + 0.7,
+            0.4 + 0.7,
+        ];
+        assert_eq!(split.len(), want.len());
+        for (g, w) in split.iter().zip(want) {
+            assert!((g - w).abs() < 1e-12, "{split:?}");
+        }
+    }
 }

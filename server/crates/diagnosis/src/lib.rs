@@ -206,16 +206,22 @@ pub fn diagnose(
     // evidence that they explain the miss: then the check does not veto (the
     // generator's open-loop cart forcing with a 1.12 N force offset, which the
     // check took up by moving the friction's two directions apart by 4 tolerances
-    // and the cart mass by 3.5). With the controller in the loop the linearised
-    // nuisance is ill-conditioned (14-94 tolerances on clean generated runs), so
-    // there the check always counts.
+    // and the cart mass by 3.5). Each coefficient counts on its own: a split of 1.9
+    // tolerances on top of a common move of 0.4 moves one direction's viscous
+    // friction by 2.9 (the generator's cart forcing with a -0.55 N force offset and
+    // its nuisance, 51 floors brought down to 1.8 so). With the controller in the
+    // loop the linearised nuisance is ill-conditioned (14-94 tolerances on clean
+    // generated runs), so there the check always counts.
     let moved_apart = (!prob.horizons.is_empty() && (beyond_noise || explains))
         .then(|| {
             let hs = split_horizons(&data, &setup, &prob.nominal);
             let preds = prob.predict_on(&hs, &prob.nominal);
             let counts = data.controller.is_some()
                 || hs.iter().zip(&preds).all(|(h, p)| {
-                    h.nuisance(&data, p, prob.train.clone()).amax() <= PLAUSIBLE_NUISANCE
+                    let nu = h.nuisance(&data, p, prob.train.clone());
+                    horizons::parameter_moves(&nu, horizons::Basis::SplitFriction)
+                        .iter()
+                        .all(|m| m.abs() <= PLAUSIBLE_NUISANCE)
                 });
             let before = select::horizons_score(&prob.held_from(&hs, &preds), &hs);
             counts.then_some((hs, before))

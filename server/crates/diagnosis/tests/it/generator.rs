@@ -261,6 +261,36 @@ fn a_check_that_needs_the_parameters_beyond_their_tolerances_does_not_veto() {
     );
 }
 
+/// The generator's open-loop cart forcing with a -0.55 N force offset and its
+/// nuisance: the split-friction check matched it (51 floors down to 1.8) with
+/// every move of its basis within two tolerances, but one direction's viscous
+/// friction moved by the common move and both splits together, 2.9 of its own
+/// tolerances. Such a move does not veto: the offset, or the track tilt that
+/// looks like it on a level cart, with the other among its alternatives.
+#[test]
+fn a_check_that_needs_one_coefficient_beyond_its_tolerance_does_not_veto() {
+    use diagnosis::generator::{generate_with, Spec};
+    use diagnosis::report::Verdict;
+    let spec = Spec {
+        effects: 1,
+        extra: false,
+        nuisance: true,
+    };
+    let case = generate_with(1001, Kind::CartForcing, spec);
+    let truth = &case.effects[0];
+    assert_eq!(truth.effect, "force_offset");
+    let out = diagnosed(&case);
+    let r = &out.report;
+    assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
+    let first = r.diagnosis.first().expect("a finding");
+    let named = |e: &str| first.effect == e || first.alternatives.iter().any(|a| a.effect == e);
+    assert!(
+        named("force_offset") && named("track_tilt"),
+        "{}",
+        r.summary()
+    );
+}
+
 /// The generator's open-loop cart forcing with a 0.63 kg effective cart mass and
 /// 2.1 N of Coulomb friction: a dead zone of 2.1 N explains most of it alone, more
 /// than the friction does, and nothing adds enough to it; the search from the
