@@ -2,10 +2,10 @@
 //! `rt_loop::effects::VOCABULARY`) with its parameters' bounds, starting guesses and
 //! physical meaning, and which experiments can show it at all.
 
-use super::data::Data;
+use super::data::{Data, TOLERANCES};
 use super::replay::Model;
 use rt_loop::effects::NamedEffect;
-use rt_loop::Configuration;
+use rt_loop::{Configuration, RigParams};
 
 /// How a parameter is searched.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -410,6 +410,40 @@ pub fn structural_look_alike(a: &str, b: &str, data: &Data) -> bool {
         || (data.configuration == Configuration::CartOnly && pair("force_offset", "track_tilt"))
 }
 
+/// How far the declared parameters, each anywhere within its tolerance
+/// ([`TOLERANCES`]), can move parameter `param` of an effect of this form from
+/// neutral; `None` for one they cannot make. While the cart moves, a force offset
+/// `F` is the two directions' Coulomb levels apart by `2 F`, and a track tilt `a`
+/// an offset of `M g sin(a)` (seed eq. 1 with the tilt, `rt_loop::plant`); a
+/// Coulomb friction added is the declared one higher (its Stribeck excess the
+/// breakaway force higher), and a dead zone `w` takes `w` off the command as a
+/// Coulomb level `w` takes it off the cart; a gain error `g` scales the force as a
+/// cart mass `m / g` scales its effect (seed eq. 7).
+pub fn tolerance_equivalent(effect: &str, param: &str, declared: &RigParams) -> Option<f64> {
+    let (t, p) = (TOLERANCES, declared);
+    let level = |f: fn(&rt_loop::params::FrictionParams) -> f64| {
+        t.friction * 0.5 * (f(&p.cart_friction_pos) + f(&p.cart_friction_neg))
+    };
+    let coulomb = level(|f| f.coulomb);
+    match (effect, param) {
+        ("cart_coulomb_friction", "stribeck_n") => Some(level(|f| f.breakaway - f.coulomb)),
+        ("force_offset" | "cart_coulomb_friction" | "actuator_deadzone", _) => Some(coulomb),
+        ("track_tilt", _) => Some((coulomb / ((p.mc() + p.mp) * p.g)).min(1.0).asin()),
+        ("cart_mass_error", _) => Some(t.mass * p.mc()),
+        ("force_gain_error", _) => Some(t.mass),
+        _ => None,
+    }
+}
+
+/// Whether a fitted effect is no larger than the declared parameters within their
+/// tolerances can make it: every parameter within its [`tolerance_equivalent`].
+pub fn within_tolerances(c: &Candidate, values: &[f64], declared: &RigParams) -> bool {
+    c.params.iter().zip(values).all(|(p, v)| {
+        tolerance_equivalent(c.effect, p.name, declared)
+            .is_some_and(|limit| limit > 0.0 && (v - p.neutral).abs() <= limit)
+    })
+}
+
 /// Pairs of effects that some experiments cannot tell apart, with the experiment
 /// that separates them.
 pub fn separating_experiment(a: &str, b: &str, data: &Data) -> Option<String> {
@@ -459,4 +493,51 @@ pub fn separating_experiment(a: &str, b: &str, data: &Data) -> Option<String> {
         );
     }
     None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn one(effect: &'static str, name: &'static str, neutral: f64) -> Candidate {
+        Candidate {
+            effect,
+            params: vec![param(
+                name,
+                -1e3,
+                1e3,
+                neutral,
+                neutral,
+                1.0,
+                Scale::Linear,
+                6,
+                "",
+            )],
+            meaning: "",
+        }
+    }
+
+    /// The declared rig's Coulomb level of 1.8 N held to 8 % can make a force
+    /// offset of 0.144 N, its mass held to 2 % a mass error of 2 %; nothing
+    /// declared makes a delay.
+    #[test]
+    fn an_effect_is_within_the_tolerances_only_up_to_what_they_can_make() {
+        let p = RigParams::default();
+        let offset = one("force_offset", "offset_n", 0.0);
+        assert!(within_tolerances(&offset, &[0.1], &p));
+        assert!(!within_tolerances(&offset, &[-0.2], &p));
+        let mc = p.mc();
+        let mass = one("cart_mass_error", "mass_kg", mc);
+        assert!(within_tolerances(&mass, &[1.01 * mc], &p));
+        assert!(!within_tolerances(&mass, &[1.05 * mc], &p));
+        let delay = one("actuator_delay", "delay_s", 0.0);
+        assert!(!within_tolerances(&delay, &[1e-6], &p));
+        let tilt = tolerance_equivalent("track_tilt", "angle_rad", &p).unwrap_or(0.0);
+        let force = (p.mc() + p.mp) * p.g * tilt.sin();
+        let coulomb = 0.5 * (p.cart_friction_pos.coulomb + p.cart_friction_neg.coulomb);
+        assert!(
+            (force - TOLERANCES.friction * coulomb).abs() < 1e-9,
+            "{force}"
+        );
+    }
 }

@@ -212,6 +212,23 @@ pub fn diagnose(
     // its nuisance, 51 floors brought down to 1.8 so). With the controller in the
     // loop the linearised nuisance is ill-conditioned (14-94 tolerances on clean
     // generated runs), so there the check always counts.
+    // A first effect no larger than the declared parameters within their
+    // tolerances could make it (a force offset of 0.08 N beside a Coulomb level of
+    // 1.8 N held to 8 %), that leaves no miss beyond the noise, shows the miss to be
+    // those tolerances: what the linearised moves of the floor and of the check
+    // leave of them where the cart sticks and slips (the generator's clean runs
+    // with nuisance: a closed-loop gantry's 6 floors down to 1.4 by a 0.12 N dead
+    // zone, an inverted rod's 2.0 down to 1.0 by a 0.08 N offset).
+    let within_tolerances = sel.steps.first().is_some_and(|first| {
+        first.model.score <= opts.significance
+            && first.model.terms.last().is_some_and(|t| {
+                candidates::within_tolerances(&cands[t.candidate], &t.values, &nominal.params)
+            })
+    });
+    let (beyond_noise, explains) = (
+        beyond_noise && !within_tolerances,
+        explains && !within_tolerances,
+    );
     let moved_apart = (!prob.horizons.is_empty() && (beyond_noise || explains))
         .then(|| {
             let hs = split_horizons(&data, &setup, &prob.nominal);

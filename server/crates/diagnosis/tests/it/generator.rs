@@ -291,6 +291,26 @@ fn a_check_that_needs_one_coefficient_beyond_its_tolerance_does_not_veto() {
     );
 }
 
+/// The generator's clean closed-loop gantry run with its nuisance (seed 1004): the
+/// declared model misses by 6 floors where the cart sticks and slips, and a dead
+/// zone of 0.12 N (beside the declared Coulomb level of 1.8 N, held to 8 %) takes
+/// it down to 1.4. An effect the tolerances can make is no mismatch.
+#[test]
+fn a_first_effect_within_what_the_tolerances_make_is_no_mismatch() {
+    use diagnosis::generator::{generate_with, Spec};
+    use diagnosis::report::Verdict;
+    let spec = Spec {
+        effects: 0,
+        extra: false,
+        nuisance: true,
+    };
+    let case = generate_with(1004, Kind::Gantry, spec);
+    assert!(case.effects.is_empty() && case.extras.is_empty());
+    let r = &diagnosed(&case).report;
+    assert_eq!(r.verdict, Verdict::NoSignificantMismatch, "{}", r.summary());
+    assert!(r.diagnosis.is_empty(), "{}", r.summary());
+}
+
 /// The generator's open-loop cart forcing with a 0.63 kg effective cart mass and
 /// 2.1 N of Coulomb friction: a dead zone of 2.1 N explains most of it alone, more
 /// than the friction does, and nothing adds enough to it; the search from the
