@@ -14,6 +14,7 @@ fn main() {
         Some("cart_only") => Kind::CartOnly,
         Some("free_decay") => Kind::FreeDecay,
         Some("cart_forcing") => Kind::CartForcing,
+        Some("heavy_axis") => Kind::HeavyAxis,
         _ => Kind::Gantry,
     };
     if a.get(1).map(String::as_str) == Some("file") {

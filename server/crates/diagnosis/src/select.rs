@@ -57,6 +57,9 @@ pub const SCREENED: usize = 4;
 pub const SCREEN_GAIN: f64 = 0.02;
 /// Levenberg-Marquardt iterations of a joint fit of a later round.
 pub const JOINT_ITERATIONS: usize = 6;
+/// Factor by which a joint fit first widens the robust loss's scale
+/// ([`Problem::fit_joint`]).
+pub const GRADUATION: f64 = 10.0;
 /// Candidates within this fraction of the best are a tie the prior breaks.
 pub const TIE: f64 = 0.02;
 
@@ -153,8 +156,13 @@ impl Problem<'_> {
 
     /// Normalised residuals on the training part, every `stride` samples.
     pub fn residuals(&self, model: &Model) -> Vec<f64> {
+        self.residuals_with(model, self.robust)
+    }
+
+    /// As [`Problem::residuals`], with the Cauchy scale `robust`.
+    fn residuals_with(&self, model: &Model, robust: Option<f64>) -> Vec<f64> {
         if !self.horizons.is_empty() {
-            return self.horizons_residuals(model);
+            return self.horizons_residuals(model, robust);
         }
         let p = predict(self.data, model, self.method, self.train.clone(), self.opts);
         let mut r = Vec::with_capacity(2 * p.x.len() / self.stride + 2);
@@ -162,7 +170,7 @@ impl Problem<'_> {
             let rec = &self.data.signal(s)[p.start..];
             for (q, y) in p.signal(s).iter().zip(rec).step_by(self.stride) {
                 let v = (q - y) / floor;
-                let v = match self.robust {
+                let v = match robust {
                     Some(c) => cauchy(v, c).sqrt().copysign(v),
                     None => v,
                 };
@@ -195,7 +203,7 @@ impl Problem<'_> {
     /// A segment of a shorter horizon that starts where a replayed segment of a
     /// longer one with the same drive starts is that segment's beginning (the same
     /// start state, model and input), so it is copied rather than replayed again.
-    fn horizons_residuals(&self, model: &Model) -> Vec<f64> {
+    fn horizons_residuals(&self, model: &Model, robust: Option<f64>) -> Vec<f64> {
         let train = self.train.clone();
         let mut order: Vec<usize> = (0..self.horizons.len()).collect();
         order.sort_by_key(|&i| std::cmp::Reverse(self.horizons[i].samples));
@@ -234,7 +242,7 @@ impl Problem<'_> {
             .iter()
             .zip(done)
             .flat_map(|(h, d)| match d {
-                Some((idx, p)) => h.residuals_on(self.data, &p, &idx, self.robust),
+                Some((idx, p)) => h.residuals_on(self.data, &p, &idx, robust),
                 None => Vec::new(),
             })
             .collect()
@@ -391,19 +399,33 @@ impl Problem<'_> {
         let terms = added(base, new, start);
         let (params, split) = joint_params(cands, &terms);
         let values: Vec<f64> = terms.iter().flat_map(|t| t.values.clone()).collect();
+        let budget = Budget {
+            max_iterations: JOINT_ITERATIONS,
+            scan: false,
+            ..Budget::default()
+        };
+        // Graduated non-convexity (Blake and Zisserman 1987, Black and Rangarajan
+        // 1996): the robust loss's valley is only as wide as its scale, and where
+        // the floor is fine that is narrower than the joint effects' distance from
+        // their lone fits (the generator's heavy axis with a 17 N offset and a
+        // 17 % heavier mass, no quantisation: the Cauchy scale 3 um, the mass's
+        // joint descent from the offset's residual stalled at 96 kg of 111). The
+        // joint fit descends with the scale widened first, then with its own.
+        let wide = self.robust.map(|c| c * GRADUATION);
+        let mut evaluations = 1;
+        let values = match wide {
+            Some(w) => {
+                let resid = |v: &[f64]| self.residuals_with(&self.model(cands, &split(v)), Some(w));
+                let f = fit(&params, &values, budget, &resid);
+                evaluations += f.evaluations;
+                f.values
+            }
+            None => values,
+        };
         let resid = |v: &[f64]| self.residuals(&self.model(cands, &split(v)));
-        let f = fit(
-            &params,
-            &values,
-            Budget {
-                max_iterations: JOINT_ITERATIONS,
-                scan: false,
-                ..Budget::default()
-            },
-            &resid,
-        );
+        let f = fit(&params, &values, budget, &resid);
         let terms = split(&f.values);
-        self.evaluate(cands, terms, f.cost, f.evaluations + 1)
+        self.evaluate(cands, terms, f.cost, f.evaluations + evaluations)
     }
 
     /// The screen of a later round: `new` (a candidate) on top of the fixed `base`

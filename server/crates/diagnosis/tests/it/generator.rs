@@ -311,6 +311,29 @@ fn a_first_effect_within_what_the_tolerances_make_is_no_mismatch() {
     assert!(r.diagnosis.is_empty(), "{}", r.summary());
 }
 
+/// The generator's heavy axis with a 17 N force offset and a 17 % heavier mass, no
+/// quantisation declared: the floor is 1 um and the robust loss's valley as
+/// narrow, and the mass's joint descent from the offset's lone fit stalled at
+/// 96 kg of 111. Descending with the loss's scale widened first (graduated
+/// non-convexity), the joint fit finds both, each within 5 %.
+#[test]
+fn a_joint_fit_reaches_a_pair_beyond_the_robust_losss_narrow_valley() {
+    use diagnosis::report::Verdict;
+    let case = exact_case(1000, Kind::HeavyAxis, 2);
+    let r = &diagnosed(&case).report;
+    assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
+    for (e, key) in [("force_offset", "offset_n"), ("cart_mass_error", "mass_kg")] {
+        let truth = case.effects.iter().find(|t| t.effect == e).expect("truth");
+        let found = r
+            .diagnosis
+            .iter()
+            .find(|d| d.effect == e)
+            .unwrap_or_else(|| panic!("{e} not found: {}", r.summary()));
+        let (v, t) = (found.parameters[key], truth.parameters[key]);
+        assert!((v - t).abs() <= 0.05 * t.abs(), "{e}: {v} against {t}");
+    }
+}
+
 /// The generator's open-loop cart forcing with a 0.63 kg effective cart mass and
 /// 2.1 N of Coulomb friction: a dead zone of 2.1 N explains most of it alone, more
 /// than the friction does, and nothing adds enough to it; the search from the
