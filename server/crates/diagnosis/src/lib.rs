@@ -219,12 +219,19 @@ pub fn diagnose(
     // leave of them where the cart sticks and slips (the generator's clean runs
     // with nuisance: a closed-loop gantry's 6 floors down to 1.4 by a 0.12 N dead
     // zone, an inverted rod's 2.0 down to 1.0 by a 0.08 N offset).
-    let within_tolerances = sel.steps.first().is_some_and(|first| {
-        first.model.score <= opts.significance
-            && first.model.terms.last().is_some_and(|t| {
-                candidates::within_tolerances(&cands[t.candidate], &t.values, &nominal.params)
-            })
+    let tolerated = sel.steps.first().and_then(|first| {
+        let t = first.model.terms.last()?;
+        let c = &cands[t.candidate];
+        (first.model.score <= opts.significance
+            && candidates::within_tolerances(c, &t.values, &nominal.params))
+        .then(|| report::Tolerated {
+            effect: c.effect.to_string(),
+            parameters: named(c, &t.values),
+            floors: round_sig(first.model.score),
+            nominal_floors: round_sig(sel.nominal.score),
+        })
     });
+    let within_tolerances = tolerated.is_some();
     let (beyond_noise, explains) = (
         beyond_noise && !within_tolerances,
         explains && !within_tolerances,
@@ -357,6 +364,7 @@ pub fn diagnose(
         residual_analysis: resid::analyse(&data, &nominal_full),
         horizons: horizon_ladder(&data, &nominal, &setup, opts),
         remaining,
+        within_tolerances: tolerated.filter(|_| verdict == Verdict::NoSignificantMismatch),
     };
     let traces = traces(&data, &nominal_full, &corrected_full, split);
     let mut ranking = vec![("nominal".to_string(), BTreeMap::new(), sel.nominal.score)];

@@ -70,6 +70,22 @@ pub struct Report {
     /// the best correction, and where.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub remaining: Option<Remaining>,
+    /// For `no_significant_mismatch` reached because the best effect is no larger
+    /// than the declared parameters within their tolerances can make it: that
+    /// effect, and the held-out error with and without it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub within_tolerances: Option<Tolerated>,
+}
+
+/// An effect the declared parameters' tolerances can make, and what it took.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Tolerated {
+    pub effect: String,
+    pub parameters: BTreeMap<String, f64>,
+    /// Held-out error with it, in noise floors (signals combined).
+    pub floors: f64,
+    /// The declared model's, in the same units.
+    pub nominal_floors: f64,
 }
 
 /// One horizon of the ladder, as reported.
@@ -151,6 +167,16 @@ impl Report {
             if let Some(e) = &f.separating_experiment {
                 s.push_str(&format!("   to tell them apart: {e}\n"));
             }
+        }
+        if let Some(t) = &self.within_tolerances {
+            s.push_str(&format!(
+                "Within the declared parameters' tolerances: {} ({}) takes the held-out error \
+                 from {:.1} to {:.1} noise floors, no more than the tolerances can.\n",
+                t.effect,
+                fmt_params(&t.parameters),
+                t.nominal_floors,
+                t.floors
+            ));
         }
         if let Some(r) = &self.remaining {
             s.push_str(&format!(

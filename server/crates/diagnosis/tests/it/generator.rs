@@ -309,6 +309,15 @@ fn a_first_effect_within_what_the_tolerances_make_is_no_mismatch() {
     let r = &diagnosed(&case).report;
     assert_eq!(r.verdict, Verdict::NoSignificantMismatch, "{}", r.summary());
     assert!(r.diagnosis.is_empty(), "{}", r.summary());
+    // The report says what the tolerances account for.
+    let t = r
+        .within_tolerances
+        .as_ref()
+        .expect("what the tolerances make");
+    assert!(t.floors < t.nominal_floors, "{}", r.summary());
+    assert!(r
+        .summary()
+        .contains("Within the declared parameters' tolerances"));
 }
 
 /// The generator's heavy axis with a 17 N force offset and a 17 % heavier mass, no
