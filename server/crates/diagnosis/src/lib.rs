@@ -194,6 +194,12 @@ pub fn diagnose(
     } else {
         sel.nominal.score > opts.significance
     };
+    let tolerated = tolerated(&sel, &cands, &nominal.params, opts.significance);
+    let within_tolerances = tolerated.is_some();
+    let (beyond_noise, explains) = (
+        beyond_noise && !within_tolerances,
+        explains && !within_tolerances,
+    );
     // On refined horizons the declared parameters are also moved apart within their
     // tolerances, as a real rig's are: the declared model's miss is beyond the noise
     // only if it still is with them (a clean run whose positive-direction Coulomb
@@ -212,30 +218,6 @@ pub fn diagnose(
     // its nuisance, 51 floors brought down to 1.8 so). With the controller in the
     // loop the linearised nuisance is ill-conditioned (14-94 tolerances on clean
     // generated runs), so there the check always counts.
-    // A first effect no larger than the declared parameters within their
-    // tolerances could make it (a force offset of 0.08 N beside a Coulomb level of
-    // 1.8 N held to 8 %), that leaves no miss beyond the noise, shows the miss to be
-    // those tolerances: what the linearised moves of the floor and of the check
-    // leave of them where the cart sticks and slips (the generator's clean runs
-    // with nuisance: a closed-loop gantry's 6 floors down to 1.4 by a 0.12 N dead
-    // zone, an inverted rod's 2.0 down to 1.0 by a 0.08 N offset).
-    let tolerated = sel.steps.first().and_then(|first| {
-        let t = first.model.terms.last()?;
-        let c = &cands[t.candidate];
-        (first.model.score <= opts.significance
-            && candidates::within_tolerances(c, &t.values, &nominal.params))
-        .then(|| report::Tolerated {
-            effect: c.effect.to_string(),
-            parameters: named(c, &t.values),
-            floors: round_sig(first.model.score),
-            nominal_floors: round_sig(sel.nominal.score),
-        })
-    });
-    let within_tolerances = tolerated.is_some();
-    let (beyond_noise, explains) = (
-        beyond_noise && !within_tolerances,
-        explains && !within_tolerances,
-    );
     let moved_apart = (!prob.horizons.is_empty() && (beyond_noise || explains))
         .then(|| {
             let hs = split_horizons(&data, &setup, &prob.nominal);
@@ -383,6 +365,32 @@ pub fn diagnose(
         corrected: corrected_model.effects,
         ranking,
     })
+}
+
+/// The first effect, when it is no larger than the declared parameters within
+/// their tolerances could make it (a force offset of 0.08 N beside a Coulomb
+/// level of 1.8 N held to 8 %) and leaves no miss beyond the `significance`: it
+/// shows the miss to be those tolerances, what the linearised moves of the floor
+/// and of the split check leave of them where the cart sticks and slips (the
+/// generator's clean runs with nuisance: a closed-loop gantry's 6 floors down to
+/// 1.4 by a 0.12 N dead zone, an inverted rod's 2.0 down to 1.0 by a 0.08 N
+/// offset).
+fn tolerated(
+    sel: &Selection,
+    cands: &[Candidate],
+    declared: &RigParams,
+    significance: f64,
+) -> Option<report::Tolerated> {
+    let first = sel.steps.first()?;
+    let t = first.model.terms.last()?;
+    let c = &cands[t.candidate];
+    (first.model.score <= significance && candidates::within_tolerances(c, &t.values, declared))
+        .then(|| report::Tolerated {
+            effect: c.effect.to_string(),
+            parameters: named(c, &t.values),
+            floors: round_sig(first.model.score),
+            nominal_floors: round_sig(sel.nominal.score),
+        })
 }
 
 /// The search again on the ladder's shortest horizons, where they are not the ones
