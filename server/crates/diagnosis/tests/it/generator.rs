@@ -102,11 +102,21 @@ fn a_clean_run_with_large_reversals_has_no_significant_mismatch() {
 /// The generator's case `seed` of `kind` with `effects` concealed and no nuisance
 /// (the replay model itself).
 fn exact_case(seed: u64, kind: Kind, effects: usize) -> diagnosis::generator::Case {
+    case_of(seed, kind, effects, false)
+}
+
+/// The generator's case with its nuisance: the truth's parameters off within
+/// their tolerances, a finer integrator, noise, jitter.
+fn nuisance_case(seed: u64, kind: Kind, effects: usize) -> diagnosis::generator::Case {
+    case_of(seed, kind, effects, true)
+}
+
+fn case_of(seed: u64, kind: Kind, effects: usize, nuisance: bool) -> diagnosis::generator::Case {
     use diagnosis::generator::{generate_with, Spec};
     let spec = Spec {
         effects,
         extra: false,
-        nuisance: false,
+        nuisance,
     };
     generate_with(seed, kind, spec)
 }
@@ -269,14 +279,8 @@ fn a_check_that_needs_the_parameters_beyond_their_tolerances_does_not_veto() {
 /// looks like it on a level cart, with the other among its alternatives.
 #[test]
 fn a_check_that_needs_one_coefficient_beyond_its_tolerance_does_not_veto() {
-    use diagnosis::generator::{generate_with, Spec};
     use diagnosis::report::Verdict;
-    let spec = Spec {
-        effects: 1,
-        extra: false,
-        nuisance: true,
-    };
-    let case = generate_with(1001, Kind::CartForcing, spec);
+    let case = nuisance_case(1001, Kind::CartForcing, 1);
     let truth = &case.effects[0];
     assert_eq!(truth.effect, "force_offset");
     let out = diagnosed(&case);
@@ -297,14 +301,8 @@ fn a_check_that_needs_one_coefficient_beyond_its_tolerance_does_not_veto() {
 /// it down to 1.4. An effect the tolerances can make is no mismatch.
 #[test]
 fn a_first_effect_within_what_the_tolerances_make_is_no_mismatch() {
-    use diagnosis::generator::{generate_with, Spec};
     use diagnosis::report::Verdict;
-    let spec = Spec {
-        effects: 0,
-        extra: false,
-        nuisance: true,
-    };
-    let case = generate_with(1004, Kind::Gantry, spec);
+    let case = nuisance_case(1004, Kind::Gantry, 0);
     assert!(case.effects.is_empty() && case.extras.is_empty());
     let r = &diagnosed(&case).report;
     assert_eq!(r.verdict, Verdict::NoSignificantMismatch, "{}", r.summary());
