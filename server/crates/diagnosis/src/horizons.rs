@@ -237,7 +237,17 @@ pub(crate) struct Donor<'a> {
     pub replayed: &'a (dyn Fn(usize) -> bool + Sync),
 }
 
-impl Donor<'_> {
+impl<'a> Donor<'a> {
+    /// A replay of every segment on horizons of `samples` (drive `closed`).
+    pub fn whole(samples: usize, closed: bool, replay: &'a Prediction) -> Self {
+        Self {
+            samples,
+            closed,
+            replay,
+            replayed: &all_segments,
+        }
+    }
+
     /// Whether it holds samples `part` of the segment of a horizon of `h` samples
     /// (drive `closed`) that starts at sample `start`: one of its own replayed
     /// segments starts there and covers them.
@@ -494,22 +504,14 @@ impl Horizon {
         for i in order {
             let h = samples[i].max(1);
             // The next longer rung's replay of the same variant is the donor.
-            let replay = |(m, po): &(Model, Opts), q: Option<&Prediction>| {
-                let donors: Vec<Donor> = longer
-                    .iter()
-                    .zip(q)
-                    .map(|((g, _), replay)| Donor {
-                        samples: *g,
-                        closed,
-                        replay,
-                        replayed: &all_segments,
-                    })
-                    .collect();
+            let replay = |(m, po): &(Model, Opts), donor: Option<Donor>| {
                 let o = (0..data.len(), *po);
-                predict_sharing(data, m, (h, closed), o, &all_segments, &donors)
+                predict_sharing(data, m, (h, closed), o, &all_segments, donor.as_slice())
             };
             let replays = match &longer {
-                Some((_, preds)) => specs.zip_par_map(preds, |s, q| replay(s, Some(q))),
+                Some((g, preds)) => {
+                    specs.zip_par_map(preds, |s, q| replay(s, Some(Donor::whole(*g, closed, q))))
+                }
                 None => specs.par_map(|s| replay(s, None)),
             };
             built[i] = Some(Self::from_replays(

@@ -346,7 +346,9 @@ pub fn diagnose(
         residual_analysis: resid::analyse(&data, &nominal_full),
         horizons: horizon_ladder(&data, &nominal, &setup, opts),
         remaining,
-        within_tolerances: tolerated.filter(|_| verdict == Verdict::NoSignificantMismatch),
+        // (Such an effect leaves nothing significant: the verdict is then always
+        // `no_significant_mismatch`.)
+        within_tolerances: tolerated,
     };
     let traces = traces(&data, &nominal_full, &corrected_full, split);
     let mut ranking = vec![("nominal".to_string(), BTreeMap::new(), sel.nominal.score)];

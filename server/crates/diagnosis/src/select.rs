@@ -282,14 +282,7 @@ impl Problem<'_> {
             let donors: Vec<Donor> = horizons
                 .iter()
                 .zip(&preds)
-                .filter_map(|(g, q)| {
-                    q.as_ref().map(|replay| Donor {
-                        samples: g.samples,
-                        closed: g.closed(),
-                        replay,
-                        replayed: &all_segments,
-                    })
-                })
+                .filter_map(|(g, q)| Some(Donor::whole(g.samples, g.closed(), q.as_ref()?)))
                 .collect();
             let drive = (h.samples, h.closed());
             let range = (0..self.held.end, self.opts);

@@ -132,6 +132,20 @@ fn diagnosed(case: &diagnosis::generator::Case) -> diagnosis::Outcome {
     .expect("diagnosis")
 }
 
+/// The report of `case`, a single concealed `effect`: `explained`, with a finding.
+fn explained_single(case: &diagnosis::generator::Case, effect: &str) -> diagnosis::report::Report {
+    assert_eq!(case.effects[0].effect, effect);
+    let r = diagnosed(case).report;
+    assert_eq!(
+        r.verdict,
+        diagnosis::report::Verdict::Explained,
+        "{}",
+        r.summary()
+    );
+    assert!(!r.diagnosis.is_empty(), "a finding: {}", r.summary());
+    r
+}
+
 fn x_rms(a: &rt_loop::recording::Recording, b: &rt_loop::recording::Recording) -> f64 {
     let n = a.len().min(b.len());
     let ss: f64 = (0..n).map(|k| (a.x[k] - b.x[k]).powi(2)).sum();
@@ -210,16 +224,11 @@ fn the_heavy_axis_recording_declares_only_mass_and_friction() {
 /// is down at the noise: explained, by the lag, on the 0.25 s horizon.
 #[test]
 fn a_lag_that_undamps_the_loop_is_explained_on_the_shortest_horizons() {
-    use diagnosis::report::Verdict;
     let case = exact_case(1000, Kind::Inverted, 1);
-    let truth = &case.effects[0];
-    assert_eq!(truth.effect, "actuator_lag");
-    let tau = truth.parameters["tau_s"];
+    let tau = case.effects[0].parameters["tau_s"];
     assert!(tau > 0.02, "the case is a lag of 20 ms or more: {tau}");
-    let out = diagnosed(&case);
-    let r = &out.report;
-    assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
-    let first = r.diagnosis.first().expect("a finding");
+    let r = explained_single(&case, "actuator_lag");
+    let first = &r.diagnosis[0];
     assert_eq!(first.effect, "actuator_lag", "{}", r.summary());
     let fitted = first.parameters["tau_s"];
     assert!(
@@ -255,16 +264,14 @@ fn a_loop_that_ends_at_its_end_stop_is_diagnosed_before_it() {
 /// `no_significant_mismatch`; such a move does not veto, and the offset is found.
 #[test]
 fn a_check_that_needs_the_parameters_beyond_their_tolerances_does_not_veto() {
-    use diagnosis::report::Verdict;
     let case = exact_case(1004, Kind::CartForcing, 1);
-    let truth = &case.effects[0];
-    assert_eq!(truth.effect, "force_offset");
-    let out = diagnosed(&case);
-    let r = &out.report;
-    assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
-    let first = r.diagnosis.first().expect("a finding");
+    let r = explained_single(&case, "force_offset");
+    let first = &r.diagnosis[0];
     assert_eq!(first.effect, "force_offset", "{}", r.summary());
-    let (want, got) = (truth.parameters["offset_n"], first.parameters["offset_n"]);
+    let (want, got) = (
+        case.effects[0].parameters["offset_n"],
+        first.parameters["offset_n"],
+    );
     assert!(
         (got - want).abs() <= 0.25 * want.abs(),
         "offset {got} N, truth {want} N"
@@ -279,14 +286,9 @@ fn a_check_that_needs_the_parameters_beyond_their_tolerances_does_not_veto() {
 /// looks like it on a level cart, with the other among its alternatives.
 #[test]
 fn a_check_that_needs_one_coefficient_beyond_its_tolerance_does_not_veto() {
-    use diagnosis::report::Verdict;
     let case = nuisance_case(1001, Kind::CartForcing, 1);
-    let truth = &case.effects[0];
-    assert_eq!(truth.effect, "force_offset");
-    let out = diagnosed(&case);
-    let r = &out.report;
-    assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
-    let first = r.diagnosis.first().expect("a finding");
+    let r = explained_single(&case, "force_offset");
+    let first = &r.diagnosis[0];
     let named = |e: &str| first.effect == e || first.alternatives.iter().any(|a| a.effect == e);
     assert!(
         named("force_offset") && named("track_tilt"),
