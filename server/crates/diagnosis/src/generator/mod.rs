@@ -601,12 +601,23 @@ pub fn score(case: &Case, outcome: &super::Outcome, seconds: f64) -> CaseScore {
     let rep = &outcome.report;
     let found: Vec<String> = rep.diagnosis.iter().map(|d| d.effect.clone()).collect();
     let truth: Vec<String> = case.effects.iter().map(|e| e.effect.clone()).collect();
+    // A finding stands for a concealed effect it lists among its alternatives when
+    // the experiment cannot tell the two apart: by this kind's design (`look_alike`)
+    // or by the physics the report itself goes by
+    // (`candidates::structural_look_alike`, a delay and a lag within a closed loop).
+    let data = super::data::Data::new(&case.recording, &RigParams::default()).ok();
+    let alike = |a: &str, b: &str| {
+        look_alike(case.kind, a, b)
+            || data
+                .as_ref()
+                .is_some_and(|d| super::candidates::structural_look_alike(a, b, d))
+    };
+    let stands_for = |d: &super::report::Finding, name: &str| {
+        d.effect == name
+            || (alike(&d.effect, name) && d.alternatives.iter().any(|a| a.effect == name))
+    };
     let named = |name: &str| -> Option<&super::report::Finding> {
-        rep.diagnosis.iter().find(|d| {
-            d.effect == name
-                || (look_alike(case.kind, &d.effect, name)
-                    && d.alternatives.iter().any(|a| a.effect == name))
-        })
+        rep.diagnosis.iter().find(|d| stands_for(d, name))
     };
     let verdict = serde_json::to_value(rep.verdict)
         .ok()
@@ -618,10 +629,7 @@ pub fn score(case: &Case, outcome: &super::Outcome, seconds: f64) -> CaseScore {
         None if extra => rep.verdict == super::report::Verdict::Unexplained,
         None => rep.verdict == super::report::Verdict::NoSignificantMismatch,
         Some(e) => rep.diagnosis.first().is_some_and(|d| {
-            d.effect == e.effect
-                || (look_alike(case.kind, &d.effect, &e.effect)
-                    && d.alternatives.iter().any(|a| a.effect == e.effect))
-                || case.effects.iter().any(|o| o.effect == d.effect)
+            stands_for(d, &e.effect) || case.effects.iter().any(|o| o.effect == d.effect)
         }),
     };
     let all_found = case.effects.iter().all(|e| named(&e.effect).is_some());

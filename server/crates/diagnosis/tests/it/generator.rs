@@ -370,3 +370,43 @@ fn a_pair_hidden_behind_a_look_alike_first_effect_is_found_from_the_runner_up() 
         assert!((v - t).abs() <= 0.25 * t, "{e} {key} {v} against {t}");
     }
 }
+
+/// The benchmark's scoring: a finding stands for a concealed effect it lists as its
+/// alternative only where the experiment cannot tell the two apart. A delay and a lag
+/// act alike within a closed loop (the cart alone under its controller), not in an
+/// open-loop forcing, where the recorded command shows the lag's phase.
+#[test]
+fn a_finding_stands_for_its_alternative_only_where_the_physics_makes_them_alike() {
+    use diagnosis::generator::score;
+    use diagnosis::report::{Alternative, Finding};
+    let lag = || rt_loop::effects::NamedEffect {
+        effect: "actuator_lag".into(),
+        parameters: [("tau_s".to_string(), 0.006)].into_iter().collect(),
+    };
+    let mut closed = exact_case(1004, Kind::CartOnly, 0);
+    closed.effects = vec![lag()];
+    let mut open = exact_case(1004, Kind::CartForcing, 0);
+    open.effects = vec![lag()];
+    let mut out = diagnosed(&closed);
+    let delay_beside = |alternatives: Vec<Alternative>| Finding {
+        effect: "actuator_delay".into(),
+        parameters: [("delay_s".to_string(), 0.006)].into_iter().collect(),
+        evidence: String::new(),
+        improvement: 0.6,
+        alternatives,
+        separating_experiment: None,
+    };
+    let the_lag = Alternative {
+        effect: "actuator_lag".into(),
+        parameters: [("tau_s".to_string(), 0.0061)].into_iter().collect(),
+        improvement: 0.6,
+    };
+    out.report.verdict = diagnosis::report::Verdict::Explained;
+    out.report.diagnosis = vec![delay_beside(vec![the_lag])];
+    let s = score(&closed, &out, 0.0);
+    assert!(s.right(), "closed loop, lag listed: {s:?}");
+    assert!(s.param_error[0] < 0.05, "{:?}", s.param_error);
+    assert!(!score(&open, &out, 0.0).right(), "open loop");
+    out.report.diagnosis = vec![delay_beside(Vec::new())];
+    assert!(!score(&closed, &out, 0.0).right(), "lag not listed");
+}
