@@ -397,6 +397,23 @@ test("student: the rig's run differs from its model; Diagnose names the conceale
   const shaded = await charts.evaluateAll((fs) => fs.map((f) => Number(f.dataset.shaded)));
   assert.ok(shaded.some((n) => n > 0), `mismatch windows are shaded: ${shaded}`);
 
+  // The residual analysis: each signal's whiteness and correlation with the force,
+  // and that correlation plotted against lag with the white residual's band.
+  const resid = await page.locator("#diagnosis-residuals tbody tr").evaluateAll((rs) => rs.map((r) => Array.from(r.children, (c) => c.textContent)));
+  assert.deepEqual(resid.map((r) => r[0]), ["x", "θ"]);
+  for (const [signal, auto, input, band] of resid) {
+    assert.match(auto, /^(white|not white): peak -?[0-9.]+ at -?[0-9.]+ ms$/, `${signal}: ${auto}`);
+    assert.match(input, /^(correlated|within the band): peak -?[0-9.]+ at -?[0-9.]+ ms$/, `${signal}: ${input}`);
+    assert.match(band, /^± 0\.[0-9]+$/, `${signal}: ${band}`);
+  }
+  // A gain error is a force the model misses, in step with the command: its residual follows the force.
+  assert.match(resid[0][2], /^correlated/, `x residual against the force: ${resid[0][2]}`);
+  const lagCharts = page.locator("figure.residual-chart");
+  assert.equal(await lagCharts.count(), 2);
+  await lagCharts.first().locator(".uplot canvas").waitFor();
+  assert.match(await lagCharts.first().locator(".u-legend").textContent(), /lag \(ms\)/);
+  assert.match(await page.locator("#diagnosis-horizons").textContent(), /declared controller/);
+
   // Zoom by dragging across the first chart: both charts show the dragged span.
   const over = charts.first().locator(".u-over");
   await over.scrollIntoViewIfNeeded();

@@ -22,11 +22,11 @@ function widthOf(el: HTMLElement): number {
   return Math.max(260, Math.floor(el.clientWidth || el.getBoundingClientRect().width || 600));
 }
 
-function makeSeries(defs: SeriesDef[]): uPlot.Series[] {
+function makeSeries(defs: SeriesDef[], xLabel = "t (s)"): uPlot.Series[] {
   return [
-    { label: "t (s)" },
+    { label: xLabel },
     ...defs.map((d) => ({
-      label: `${d.label} (${d.unit})`,
+      label: d.unit ? `${d.label} (${d.unit})` : d.label,
       stroke: d.color,
       width: d.width ?? 1.5,
       dash: d.dash,
@@ -207,8 +207,8 @@ export class PlotGroup {
 }
 
 /**
- * An interactive plot of one or more signals against time. `data` is
- * [t, y1, y2, ...]; all series share t (the simulated run is resampled onto
+ * An interactive plot of one or more signals against time (or another x,
+ * `PlotExtras.xLabel`). `data` is [t, y1, y2, ...]; all series share t (the simulated run is resampled onto
  * the recording's time base by the caller).
  */
 export interface PlotExtras {
@@ -216,6 +216,8 @@ export interface PlotExtras {
   plugins?: uPlot.Plugin[];
   /** The y range instead of "just around the data". */
   yRange?: uPlot.Range.Function;
+  /** What the x axis is, with its unit, instead of "t (s)". */
+  xLabel?: string;
 }
 
 export function interactivePlot(
@@ -286,9 +288,9 @@ export function interactivePlot(
       {
         width: widthOf(fig),
         height,
-        series: makeSeries(defs),
+        series: makeSeries(defs, extras.xLabel),
         scales: { x: { time: false }, y: { range: extras.yRange ?? padRange } },
-        axes: [{ label: "t (s)" }, { size: 60 }],
+        axes: [{ label: extras.xLabel ?? "t (s)" }, { size: 60 }],
         cursor: { drag: { x: true, y: false, setScale: true }, sync: group ? { key: group.key } : undefined },
         plugins: [wheelPanPlugin(), ...(extras.plugins ?? [])],
         hooks: {

@@ -35,11 +35,54 @@ interface Finding {
   separating_experiment?: string;
 }
 
+/** The nominal residual of one signal tested as system identification does (MATLAB's `resid`). */
+interface ResidualTest {
+  signal: string;
+  grid_s: number;
+  band: number;
+  autocorrelation_peak: number;
+  autocorrelation_lag_s: number;
+  white: boolean;
+  input_correlation_peak: number;
+  input_correlation_lag_s: number;
+  input_correlated: boolean;
+  /** From lag -max to +max grid steps. */
+  input_correlation: number[];
+}
+
+/** One horizon of the prediction ladder. */
+interface HorizonFloor {
+  horizon_s: number;
+  floor: Record<string, number>;
+  nominal: Record<string, number>;
+  drive: string;
+}
+
+/** What an unexplained mismatch leaves. */
+interface Remaining {
+  floors: number;
+  nominal_floors: number;
+  removed: number;
+  windows: Window[];
+}
+
+/** The best effect, when the declared parameters' tolerances can make it. */
+interface Tolerated {
+  effect: string;
+  parameters: Record<string, number>;
+  floors: number;
+  nominal_floors: number;
+}
+
 interface Report {
   verdict: Verdict;
   mismatch: Window[];
   diagnosis: Finding[];
-  fit: { before: Record<string, number>; after: Record<string, number>; held_out: boolean };
+  fit: { before: Record<string, number>; after: Record<string, number>; held_out: boolean; horizon_s?: number };
+  residual_analysis?: ResidualTest[];
+  horizons?: HorizonFloor[];
+  remaining?: Remaining;
+  within_tolerances?: Tolerated;
 }
 
 interface SignalPlot {
@@ -143,7 +186,14 @@ function verdictView(d: Diagnosis): HTMLElement {
 
 function findingsView(d: Diagnosis): HTMLElement {
   const f = d.report.diagnosis;
-  if (f.length === 0) return h("p", { id: "diagnosis-findings" }, "No effect of the vocabulary improves the held-out fit.");
+  if (f.length === 0)
+    return h(
+      "p",
+      { id: "diagnosis-findings" },
+      d.report.within_tolerances
+        ? "No effect beyond what the declared parameters' tolerances can make (below)."
+        : "No effect of the vocabulary improves the held-out fit.",
+    );
   const rows = f.map((x, i) => [
     String(i + 1),
     h("span", {}, h("strong", { class: "effect" }, x.effect), h("br"), h("small", { class: "hint" }, MEANING[x.effect] ?? "")),
@@ -194,11 +244,121 @@ function fitView(d: Diagnosis): HTMLElement {
     ["Signal", "Nominal model", "Corrected model", "Change", "Noise floor"],
     rows,
     held_out
-      ? `RMS error against the recording on the held-out part (from ${fmt(heldFrom, 2)} s, not used for the fit)`
+      ? `RMS error against the recording on the held-out part (from ${fmt(heldFrom, 2)} s, not used for the fit)${d.report.fit.horizon_s ? `, predicting ${fmt(d.report.fit.horizon_s, 3)} s ahead from the recording's states` : ""}`
       : "RMS error against the recording (the run was too short to hold a part out)",
   );
   t.id = "diagnosis-fit";
   return t;
+}
+
+const floors = (v: number) => `${fmt(v, 2)} noise floor${v === 1 ? "" : "s"}`;
+
+/** Where the mismatch is: a table of windows (from, to, signal, score, regime). */
+function windowTable(w: Window[], caption?: string): HTMLElement {
+  return table(
+    ["From (s)", "To (s)", "Signal", "Score (× noise floor)", "Where"],
+    w.map((x) => [fmt(x.t_start, 3), fmt(x.t_end, 3), x.signal === "theta" ? "θ" : x.signal, fmt(x.score, 1), x.note]),
+    caption,
+  );
+}
+
+/** An unexplained mismatch: how much the best correction leaves, and where. */
+function remainingView(r: Remaining): HTMLElement {
+  return h(
+    "div",
+    { id: "diagnosis-remaining" },
+    h(
+      "p",
+      {},
+      h("strong", {}, "Left unexplained: "),
+      `${floors(r.floors)} on the held-out part, against ${floors(r.nominal_floors)} for the declared model; the best correction removed ${pct(r.removed)} of the error.`,
+    ),
+    r.windows.length ? windowTable(r.windows, "Where the corrected model still misses") : h("p", { class: "hint" }, "No single window stands out: the miss is spread over the run."),
+  );
+}
+
+/** No mismatch, because the best effect is no larger than the tolerances make it. */
+function toleratedView(t: Tolerated): HTMLElement {
+  return h(
+    "p",
+    { id: "diagnosis-tolerated" },
+    h("strong", {}, "Within the declared parameters' tolerances: "),
+    h("span", { class: "effect" }, t.effect),
+    ` (${fmtParams(t.parameters)}) takes the held-out error from ${floors(t.nominal_floors)} to ${floors(t.floors)}. That is no more than the declared masses and friction, each anywhere within its tolerance, can do, so it is not a mismatch.`,
+  );
+}
+
+const ms = (s: number) => `${fmt(1e3 * s, 1)} ms`;
+
+/**
+ * The declared model's residuals tested for whiteness and for correlation with
+ * the commanded force over lags: a table per signal, and the cross-correlation
+ * plotted against lag with the 99 % band of a white residual. A peak at a
+ * positive lag (the residual follows the input) is the signature of a delay.
+ */
+function residualView(tests: ResidualTest[]): HTMLElement {
+  const rows = tests.map((r) => [
+    r.signal === "theta" ? "θ" : r.signal,
+    `${r.white ? "white" : "not white"}: peak ${fmt(r.autocorrelation_peak, 2)} at ${ms(r.autocorrelation_lag_s)}`,
+    `${r.input_correlated ? "correlated" : "within the band"}: peak ${fmt(r.input_correlation_peak, 2)} at ${ms(r.input_correlation_lag_s)}`,
+    `± ${fmt(r.band, 3)}`,
+  ]);
+  const t = table(
+    ["Signal", "Autocorrelation of the residual", "Correlation with the commanded force", "99 % band"],
+    rows,
+    "The nominal model's residuals, tested as system identification does: a white residual has nothing left to model; one correlated with the input at a lag points to a delay or a missing force",
+  );
+  t.id = "diagnosis-residuals";
+  const charts = tests
+    .filter((r) => r.input_correlation.length > 1)
+    .map((r) => {
+      const max = (r.input_correlation.length - 1) / 2;
+      const lags = r.input_correlation.map((_, i) => 1e3 * (i - max) * r.grid_s);
+      const sym = r.signal === "theta" ? "θ" : r.signal;
+      const band = r.input_correlation.map(() => r.band);
+      const defs: SeriesDef[] = [
+        { label: `${sym} residual × force`, unit: "", color: "#7c3aed" },
+        { label: "white band +", unit: "", color: "#64748b", dash: [4, 3], width: 1 },
+        { label: "white band −", unit: "", color: "#64748b", dash: [4, 3], width: 1 },
+      ];
+      const el = interactivePlot(
+        `Cross-correlation of the ${sym} residual with the commanded force, by lag (positive: the residual follows the force)`,
+        defs,
+        [lags, r.input_correlation, band, band.map((b) => -b)],
+        180,
+        undefined,
+        { xLabel: "lag (ms)" },
+      ).el;
+      el.classList.add("residual-chart");
+      el.dataset.signal = r.signal;
+      return el;
+    });
+  return h("div", { id: "diagnosis-residual-analysis" }, t, h("div", { class: "plots" }, ...charts));
+}
+
+/** The ladder of prediction horizons: each one's noise floor and the declared model's miss. */
+function horizonsView(hs: HorizonFloor[]): HTMLElement {
+  const signals = [...new Set(hs.flatMap((x) => Object.keys(x.floor)))].sort((a, b) => (a === "x" ? -1 : b === "x" ? 1 : a.localeCompare(b)));
+  const v = (m: Record<string, number>, s: string) => {
+    const { k, unit } = scaleOf(s);
+    return m[s] === undefined ? "—" : `${fmt(m[s] * k, 3)} ${unit}`;
+  };
+  const rows = hs.map((x) => [
+    `${fmt(x.horizon_s, 3)} s`,
+    x.drive === "recorded_command" ? "recorded command" : "declared controller",
+    ...signals.flatMap((s) => [v(x.floor, s), v(x.nominal, s)]),
+  ]);
+  const heads = signals.flatMap((s) => {
+    const sym = s === "theta" ? "θ" : s;
+    return [`${sym} noise floor`, `${sym} declared model`];
+  });
+  const t = table(
+    ["Horizon", "Driven by", ...heads],
+    rows,
+    "Predictions from the recording's states over each horizon: the noise floor (measurement, start states within their error, parameters within their tolerances, integrator) and the declared model's held-out RMS error",
+  );
+  t.id = "diagnosis-horizons";
+  return h("details", {}, h("summary", {}, `The ${hs.length} prediction horizons compared`), t);
 }
 
 function windowsView(d: Diagnosis): HTMLElement {
@@ -208,10 +368,7 @@ function windowsView(d: Diagnosis): HTMLElement {
     "details",
     {},
     h("summary", {}, `The ${w.length} mismatch window${w.length === 1 ? "" : "s"} of the nominal model`),
-    table(
-      ["From (s)", "To (s)", "Signal", "Score (× noise floor)", "Where"],
-      w.map((x) => [fmt(x.t_start, 3), fmt(x.t_end, 3), x.signal === "theta" ? "θ" : x.signal, fmt(x.score, 1), x.note]),
-    ),
+    windowTable(w),
   );
 }
 
@@ -316,18 +473,24 @@ function chartsView(d: Diagnosis): HTMLElement {
 
 /** Everything the answer shows, in reading order. */
 export function diagnosisView(d: Diagnosis): HTMLElement {
+  const r = d.report;
   return h(
     "div",
     { class: "diagnosis" },
     verdictView(d),
     h("h3", {}, "What the model left out"),
     findingsView(d),
+    r.remaining ? remainingView(r.remaining) : null,
+    r.within_tolerances ? toleratedView(r.within_tolerances) : null,
     h("h3", {}, "Held-out error, before and after"),
     fitView(d),
     h("h3", {}, "Before and after, signal by signal"),
     h("p", { class: "hint" }, "Drag across a plot to zoom (or use the buttons, arrow keys, + and −); the plots zoom together. Click a legend entry to hide a line."),
     chartsView(d),
     windowsView(d),
+    r.residual_analysis?.length ? h("h3", {}, "Residual analysis of the declared model") : null,
+    r.residual_analysis?.length ? residualView(r.residual_analysis) : null,
+    r.horizons?.length ? horizonsView(r.horizons) : null,
     h("details", {}, h("summary", {}, "The report as text"), h("pre", { class: "summary", id: "diagnosis-summary" }, d.summary)),
   );
 }
