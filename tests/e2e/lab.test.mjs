@@ -414,6 +414,27 @@ test("student: the rig's run differs from its model; Diagnose names the conceale
   assert.match(await lagCharts.first().locator(".u-legend").textContent(), /lag \(ms\)/);
   assert.match(await page.locator("#diagnosis-horizons").textContent(), /declared controller/);
 
+  // An unexplained answer says how much the best correction leaves, and where (the
+  // server's answer, its verdict and remaining mismatch rewritten on the way).
+  await page.route(diagnoseUrl, async (route) => {
+    const res = await route.fetch();
+    const body = await res.json();
+    body.report.verdict = "unexplained";
+    body.report.remaining = {
+      floors: 6.4,
+      nominal_floors: 21.5,
+      removed: 0.7,
+      windows: [{ t_start: 4.5, t_end: 6.25, signal: "x", score: 9.1, note: "at high cart speed" }],
+    };
+    await route.fulfill({ response: res, json: body });
+  });
+  await diagnose.click();
+  await page.locator('#diagnosis-verdict[data-verdict="unexplained"]').waitFor({ timeout: 60000 });
+  await page.unroute(diagnoseUrl);
+  const left = await page.locator("#diagnosis-remaining").textContent();
+  assert.match(left, /Left unexplained: 6\.4 noise floors on the held-out part, against 21\.5 noise floors for the declared model; the best correction removed 70 % of the error\./, left);
+  assert.match(await page.locator("#diagnosis-remaining tbody tr").first().textContent(), /4\.5.*6\.25.*x.*9\.1.*at high cart speed/);
+
   // Zoom by dragging across the first chart: both charts show the dragged span.
   const over = charts.first().locator(".u-over");
   await over.scrollIntoViewIfNeeded();

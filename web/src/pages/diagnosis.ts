@@ -251,7 +251,7 @@ function fitView(d: Diagnosis): HTMLElement {
   return t;
 }
 
-const floors = (v: number) => `${fmt(v, 2)} noise floor${v === 1 ? "" : "s"}`;
+const floors = (v: number) => `${fmt(v, 1)} noise floor${v === 1 ? "" : "s"}`;
 
 /** Where the mismatch is: a table of windows (from, to, signal, score, regime). */
 function windowTable(w: Window[], caption?: string): HTMLElement {
