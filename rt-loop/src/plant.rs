@@ -380,6 +380,21 @@ impl Plant {
         }
     }
 
+    /// The force the actuator applies now (N) after the command `u_prev` (N) held over
+    /// the last period: through the transport delay's history and the lag's state as
+    /// primed ([`Plant::prime_command_history`]), then gain, dead zone and offset.
+    /// A multiple-shooting start needs it for the cable's stretch, which carries
+    /// this force, not the command.
+    pub fn applied_force(&self, u_prev: f64) -> f64 {
+        let f = if self.effects.actuator_lag_s > 0.0 {
+            self.state[FL]
+        } else {
+            // The newest command started by `t - delay`: `u_prev` without a delay.
+            self.delayed_mean(self.t - 1e-9, self.t - 1e-9, u_prev)
+        };
+        self.shape_force(f)
+    }
+
     /// The state derivative at the current state for a held command: used by the
     /// linearisation check (numerical Jacobian) and the diagnosis.
     pub fn derivative(&self, s: &State, u: f64) -> State {
@@ -499,5 +514,39 @@ mod tests {
         // And a delay of whole periods is the same pulse later: same impulse.
         let late = pulse_through_delay(2.0 * frictionless().dt());
         assert!(late > 0.0 && late < pulse_through_delay(0.0));
+    }
+
+    #[test]
+    fn the_applied_force_is_the_command_through_the_actuators_effects() {
+        let dt = RigParams::default().dt();
+        let primed = |effects: Effects, past: &[f64]| {
+            let mut plant = Plant::new(RigParams::default(), effects, 0.0, 0.0);
+            plant.t = 1.0;
+            plant.prime_command_history(past, dt);
+            plant.applied_force(past[past.len() - 1])
+        };
+        // Gain, then dead zone, then offset: 0.8 * 3 N - 1 N + 0.25 N.
+        let shaped = Effects {
+            force_gain: 0.8,
+            deadzone_n: 1.0,
+            force_offset_n: 0.25,
+            ..Effects::default()
+        };
+        assert!((primed(shaped, &[3.0]) - 1.65).abs() < 1e-12);
+        // A 2 ms delay applies the command of 4 periods before (2 N, then 5 N since).
+        let delayed = Effects {
+            actuator_delay_s: 2e-3,
+            ..Effects::default()
+        };
+        let past = [2.0, 2.0, 2.0, 2.0, 5.0, 5.0, 5.0, 5.0];
+        assert_eq!(primed(delayed, &past), 2.0);
+        // A lag applies its filter's state: part way from 0 to a held 4 N.
+        let lagged = Effects {
+            actuator_lag_s: 5e-3,
+            ..Effects::default()
+        };
+        let f = primed(lagged, &[4.0; 10]);
+        let want = 4.0 * (1.0 - (-10.0 * dt / 5e-3).exp());
+        assert!((f - want).abs() < 1e-9, "{f} vs {want}");
     }
 }

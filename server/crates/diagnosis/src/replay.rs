@@ -251,12 +251,17 @@ fn run(
         // probe of the verdict's floor).
         let dq = o.position_perturbation * sign;
         let x = x + dq * data.position_sigma[0];
+        let hist = ((e.actuator_delay_s + 8.0 * e.actuator_lag_s) / dt).ceil() as usize + 2;
+        let a = from.saturating_sub(hist);
+        plant.prime_command_history(&data.u[a..from], dt);
         // With an elastic cable the encoder reads the motor side; the cart trails it
-        // by the stretch that carries the force, quasi-statically the last command
-        // over the stiffness (the motor side's own inertia is small).
+        // by the stretch that carries the force, quasi-statically the force the
+        // actuator applied over the last period (the command through the model's
+        // delay, lag, gain, dead zone and offset) over the stiffness (the motor
+        // side's own inertia is small).
         let stretch = e
             .cable
-            .map(|c| data.u[from - 1] / c.stiffness_n_per_m.max(1e-9))
+            .map(|c| plant.applied_force(data.u[from - 1]) / c.stiffness_n_per_m.max(1e-9))
             .unwrap_or(0.0);
         let s = &mut plant.state;
         s[X] = x - stretch;
@@ -268,9 +273,6 @@ fn run(
             s[TH] = th - offset - dq * data.position_sigma[1];
             s[THD] = thd - dp * data.velocity_sigma[1];
         }
-        let hist = ((e.actuator_delay_s + 8.0 * e.actuator_lag_s) / dt).ceil() as usize + 2;
-        let a = from.saturating_sub(hist);
-        plant.prime_command_history(&data.u[a..from], dt);
     }
     let d = o.start_delta;
     if d.iter().any(|v| *v != 0.0) {
