@@ -135,7 +135,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         println!(
             "Replay: {}; noise floor {}; {} replays in {elapsed:.2} s.",
-            out.method.describe(1.0 / rec.meta.sample_rate_hz),
+            out.replay,
             out.floors
                 .iter()
                 .map(|(s, f)| format!("{} {:.3e} {}", s.name(), f.total(), s.unit()))

@@ -79,10 +79,6 @@ pub async fn diagnose_job(
         .await
         .map_err(ApiError::internal)?
         .map_err(|e| ApiError::validation("recording", e.to_string()))?;
-    let dt = match (out.traces.t.len(), out.traces.t.last()) {
-        (n, Some(&end)) if n > 1 => end / (n - 1) as f64,
-        _ => 0.0,
-    };
     let floors: serde_json::Map<String, Value> = out
         .floors
         .iter()
@@ -92,7 +88,7 @@ pub async fn diagnose_job(
         "job": id,
         "report": serde_json::to_value(&out.report).map_err(unusable)?,
         "summary": out.report.summary(),
-        "method": out.method.describe(dt),
+        "method": out.replay,
         "noise_floor": floors,
         "plot": plot_data(&out.traces),
     })))

@@ -130,6 +130,8 @@ pub struct Outcome {
     pub report: Report,
     pub traces: Traces,
     pub method: Method,
+    /// How the experiment was replayed for the findings (`Problem::describe`).
+    pub replay: String,
     /// Noise floor per signal (m, rad).
     pub floors: Vec<(Signal, noise::Floor)>,
     /// Replays run.
@@ -308,6 +310,7 @@ pub fn diagnose(
         _ => sel.nominal.clone(),
     };
     let corrected_model = prob.model(&cands, &final_model.terms);
+    let replay = prob.describe();
     let corrected_full = predict(&data, &corrected_model, method, 0..n, ropts);
     let shown = shown_horizon(&prob, &corrected_model);
     let (before, after) = match shown {
@@ -362,6 +365,7 @@ pub fn diagnose(
         report,
         traces,
         method,
+        replay,
         floors,
         evaluations: evaluations + 4,
         corrected: corrected_model.effects,
@@ -834,7 +838,7 @@ fn findings(
             "{}: {meanings}. Fitted by Levenberg-Marquardt on 0-{t_split:.1} s; on the held-out \
              {t_split:.1}-{t_end:.1} s: {held} ({}).{located}",
             c.meaning,
-            prob.method.describe(dt),
+            prob.describe(),
         );
         let alternatives: Vec<Alternative> = step
             .alternatives

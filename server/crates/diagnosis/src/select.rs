@@ -87,6 +87,12 @@ pub struct Problem<'a> {
     pub horizons: Vec<Horizon>,
 }
 
+/// A duration (s) in as few digits as it needs: 0.25, 1, 2.
+fn seconds(s: f64) -> String {
+    let t = format!("{s:.3}");
+    t.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
 /// Cauchy's loss `c^2 ln(1 + (z/c)^2)`: `z^2` for small residuals, logarithmic for
 /// outliers.
 #[inline]
@@ -130,6 +136,39 @@ impl Evaluated {
 }
 
 impl Problem<'_> {
+    /// How this problem replays the experiment, in the report's words: its method,
+    /// or the refined horizons it fits and compares on and what drives each.
+    pub fn describe(&self) -> String {
+        if self.horizons.is_empty() {
+            return self.method.describe(self.data.dt);
+        }
+        let dt = self.data.dt;
+        let lengths = |closed: bool| -> Option<String> {
+            let s: Vec<String> = self
+                .horizons
+                .iter()
+                .filter(|h| h.closed() == closed)
+                .map(|h| seconds(h.samples as f64 * dt))
+                .collect();
+            match s.as_slice() {
+                [] => None,
+                [one] => Some(one.clone()),
+                [rest @ .., last] => Some(format!("{} and {last}", rest.join(", "))),
+            }
+        };
+        let drives: Vec<String> = [
+            lengths(true).map(|l| format!("{l} s with the declared controller in the loop")),
+            lengths(false).map(|l| format!("{l} s driven by the recorded command")),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        format!(
+            "multiple shooting from start states refined on the recording: predictions over {}",
+            drives.join(", and over ")
+        )
+    }
+
     /// The descent budget of a candidate's fit. The many valleys that
     /// [`EXTRA_STARTS`] answers come from phase accumulated over a whole-run
     /// replay of an oscillating rod; a refined horizon's segments restart from

@@ -94,6 +94,25 @@ fn check_explained(name: &str) {
     );
     assert!(rep.fit.held_out);
     assert!(!rep.mismatch.is_empty(), "{name}: the mismatch is located");
+    // The evidence says how the run was replayed, and that names the horizon the
+    // fit's errors are measured on.
+    assert!(
+        rep.diagnosis[0].evidence.contains(&out.replay),
+        "{name}: {}",
+        rep.diagnosis[0].evidence
+    );
+    if let Some(h) = rep.fit.horizon_s {
+        let lengths: Vec<f64> = out
+            .replay
+            .split([' ', ','])
+            .filter_map(|w| w.parse().ok())
+            .collect();
+        assert!(
+            lengths.iter().any(|l| (l - h).abs() < 1e-9),
+            "{name}: the fit's {h} s horizon in {:?}",
+            out.replay
+        );
+    }
 }
 
 #[test]
