@@ -134,11 +134,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         }
         println!(
-            "Replay: {}; noise floor {}; {} replays in {elapsed:.2} s.",
+            "Replay: {}; noise floor of the held-out errors {}; {} replays in {elapsed:.2} s.",
             out.replay,
-            out.floors
+            out.fit_floor
                 .iter()
-                .map(|(s, f)| format!("{} {:.3e} {}", s.name(), f.total(), s.unit()))
+                .map(|(s, f)| format!("{} {f:.3e} {}", s.name(), s.unit()))
                 .collect::<Vec<_>>()
                 .join(", "),
             out.evaluations

@@ -79,10 +79,11 @@ pub async fn diagnose_job(
         .await
         .map_err(ApiError::internal)?
         .map_err(|e| ApiError::validation("recording", e.to_string()))?;
+    // The floor of the errors the report's `fit` gives, which the page shows beside them.
     let floors: serde_json::Map<String, Value> = out
-        .floors
+        .fit_floor
         .iter()
-        .map(|(s, f)| (s.name().to_string(), json!(f.total())))
+        .map(|(s, f)| (s.name().to_string(), json!(f)))
         .collect();
     Ok(Json(json!({
         "job": id,

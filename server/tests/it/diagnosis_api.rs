@@ -30,6 +30,17 @@ async fn a_stored_virtual_job_is_diagnosed_through_the_api() {
     assert!(before["x"].as_f64().unwrap() < 0.2e-3, "{rep}");
     assert!(before["theta"].as_f64().unwrap() < 2e-3, "{rep}");
     assert!(rep["diagnosis"].as_array().unwrap().is_empty());
+    // The noise floor given is the floor of those errors (the horizon `fit` is
+    // measured on), which a run of the declared model itself stays near.
+    for s in ["x", "theta"] {
+        let floor = d["noise_floor"][s].as_f64().unwrap();
+        let err = before[s].as_f64().unwrap();
+        assert!(
+            floor > 0.0 && err <= 2.0 * floor,
+            "{s}: {err} against {floor}"
+        );
+    }
+    assert!(d["method"].as_str().is_some_and(|m| !m.is_empty()));
     let plot = &d["plot"];
     let n = plot["t"].as_array().unwrap().len();
     assert!(n > 100);

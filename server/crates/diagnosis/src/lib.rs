@@ -132,8 +132,11 @@ pub struct Outcome {
     pub method: Method,
     /// How the experiment was replayed for the findings (`Problem::describe`).
     pub replay: String,
-    /// Noise floor per signal (m, rad).
+    /// Noise floor per signal (m, rad) of the replay method.
     pub floors: Vec<(Signal, noise::Floor)>,
+    /// Noise floor per signal (m, rad) of the errors in the report's `fit`: the
+    /// floor of the horizon they are measured on, else the replay method's.
+    pub fit_floor: Vec<(Signal, f64)>,
     /// Replays run.
     pub evaluations: usize,
     /// The corrected model's effects.
@@ -323,6 +326,10 @@ pub fn diagnose(
             named_errors(&final_model.held),
         ),
     };
+    let fit_floor: Vec<(Signal, f64)> = match shown {
+        Some(h) => h.floors.clone(),
+        None => floors.iter().map(|(s, f)| (*s, f.total())).collect(),
+    };
     let fit = Fit {
         before,
         after,
@@ -367,6 +374,7 @@ pub fn diagnose(
         method,
         replay,
         floors,
+        fit_floor,
         evaluations: evaluations + 4,
         corrected: corrected_model.effects,
         ranking,
