@@ -163,7 +163,9 @@ pub fn diagnose(
     let floor_values = prob.floors.clone();
     let cands = candidates::vocabulary(&data);
     let nominal_full = predict(&data, &nominal, method, 0..n, ropts);
-    let mut windows = locate::windows(&data, &nominal_full, &floor_values, 8);
+    let local = Local::new(&data, &nominal, method, opts, ropts, &floor_values);
+    let nominal_local = local.predict(&data, &nominal, &nominal_full, method, ropts);
+    let mut windows = locate::windows(&data, &nominal_local, &local.floors, 8);
     // The candidate fits of the first search, so that a second one (on the shortest
     // horizons, below) counts on from them.
     let fitted = AtomicUsize::new(0);
@@ -301,7 +303,7 @@ pub fn diagnose(
         None => (prob, sel, verdict),
     };
     if verdict == Verdict::Unexplained {
-        annotate_correlates(&data, &nominal_full, &mut windows);
+        annotate_correlates(&data, &nominal_local, &mut windows);
     }
     let findings = if significant {
         findings(&prob, &cands, &sel, &windows)
@@ -343,8 +345,9 @@ pub fn diagnose(
             (1.0 - final_model.score / sel.nominal.score.max(1e-12)).clamp(0.0, 1.0),
         ),
         windows: {
-            let mut w = locate::windows(&data, &corrected_full, &floor_values, 4);
-            annotate_correlates(&data, &corrected_full, &mut w);
+            let c = local.predict(&data, &corrected_model, &corrected_full, method, ropts);
+            let mut w = locate::windows(&data, &c, &local.floors, 4);
+            annotate_correlates(&data, &c, &mut w);
             w
         },
     });
@@ -596,9 +599,72 @@ fn choose_method(
             return (Method::ClosedLoop, floors);
         }
     }
-    let horizon = ((opts.shooting_horizon_s / data.dt).round() as usize).max(10);
-    let method = Method::Shooting { horizon, closed };
+    let method = Method::Shooting {
+        horizon: shooting_samples(data, opts),
+        closed,
+    };
     (method, noise::floors(data, nominal, method, ropts))
+}
+
+/// The base horizon of multiple shooting (samples).
+fn shooting_samples(data: &Data, opts: &Options) -> usize {
+    ((opts.shooting_horizon_s / data.dt).round() as usize).max(10)
+}
+
+/// The replay the mismatch is located on: short predictions from the measured
+/// states. A whole-run replay that departs at a rough spot stays off for the rest of
+/// the run, and its windows would cover all of it (an independent simulator's cart
+/// with a 2 cm bump, `tests/data/edge/cart_bump_e09`: one window, 97 % of the run);
+/// a short prediction misses only where the model does.
+struct Local {
+    method: Method,
+    /// Noise floor per signal (m, rad) of that replay.
+    floors: Vec<(Signal, f64)>,
+}
+
+impl Local {
+    fn new(
+        data: &Data,
+        nominal: &Model,
+        method: Method,
+        opts: &Options,
+        ropts: Opts,
+        floors: &[(Signal, f64)],
+    ) -> Self {
+        match method {
+            Method::ClosedLoop => {
+                let method = Method::Shooting {
+                    horizon: shooting_samples(data, opts),
+                    closed: true,
+                };
+                let floors = noise::floors(data, nominal, method, ropts)
+                    .iter()
+                    .map(|(s, f)| (*s, f.total()))
+                    .collect();
+                Local { method, floors }
+            }
+            _ => Local {
+                method,
+                floors: floors.to_vec(),
+            },
+        }
+    }
+
+    /// `model`'s local replay; `full` when the replay method is already local.
+    fn predict(
+        &self,
+        data: &Data,
+        model: &Model,
+        full: &Prediction,
+        method: Method,
+        ropts: Opts,
+    ) -> Prediction {
+        if self.method == method {
+            full.clone()
+        } else {
+            predict(data, model, self.method, 0..data.len(), ropts)
+        }
+    }
 }
 
 fn named_errors(held: &[(Signal, f64)]) -> BTreeMap<String, f64> {

@@ -134,6 +134,9 @@ fn edge_set(opts: &Options, at_least: usize) {
         if name == "gantry_cogging_e15" {
             cogging_is_unexplained_with_what_is_left(&out.report);
         }
+        if name == "cart_bump_e09" {
+            a_rough_spot_is_located_where_the_cart_crosses_it(&rec, &out.report);
+        }
         if name == "inverted_lag_e04" && opts.refined_horizons {
             lag_is_explained_on_the_shortest_horizons(&out.report);
         }
@@ -154,6 +157,33 @@ fn edge_set(opts: &Options, at_least: usize) {
         right.len(),
         CASES.len(),
         wrong.join("\n  ")
+    );
+}
+
+/// The cart's 2 cm rough spot (centred at x = -0.02 m) is located where the cart
+/// crosses it, not over the whole run that a whole-run replay departs for: the
+/// windows cover under half the run, and all but one (the start's transient) hold a
+/// crossing of the spot's centre.
+fn a_rough_spot_is_located_where_the_cart_crosses_it(rec: &Recording, r: &Report) {
+    let crossings: Vec<f64> = rec
+        .x
+        .windows(2)
+        .zip(&rec.t[1..])
+        .filter(|(w, _)| (w[0] + 0.02) * (w[1] + 0.02) <= 0.0 && w[0] != w[1])
+        .map(|(_, &t)| t)
+        .collect();
+    let x: Vec<&diagnosis::locate::Window> =
+        r.mismatch.iter().filter(|w| w.signal == "x").collect();
+    let covered: f64 = x.iter().map(|w| w.t_end - w.t_start).sum();
+    assert!(covered < 0.5 * rec.duration(), "{:?}", r.mismatch);
+    let holding = x
+        .iter()
+        .filter(|w| crossings.iter().any(|c| (w.t_start..=w.t_end).contains(c)))
+        .count();
+    assert!(
+        x.len() >= 2 && holding + 1 >= x.len(),
+        "{:?} {crossings:?}",
+        r.mismatch
     );
 }
 
