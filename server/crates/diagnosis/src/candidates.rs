@@ -410,6 +410,24 @@ pub fn structural_look_alike(a: &str, b: &str, data: &Data) -> bool {
         || (data.configuration == Configuration::CartOnly && pair("force_offset", "track_tilt"))
 }
 
+/// Effects that a pair found makes alike: with the rod on and a force offset found
+/// beside it, an encoder offset `o` and a track tilt `-o` differ by a force on the
+/// cart alone (`tilt_for_offsets` in the crate root), which the force offset takes.
+pub fn alike_beside(a: &str, b: &str, found: &[&str], data: &Data) -> bool {
+    let pair = |x: &str, y: &str| (a == x && b == y) || (a == y && b == x);
+    data.has_angle
+        && data.configuration != Configuration::CartOnly
+        && pair("angle_sensor_offset", "track_tilt")
+        && found.contains(&"force_offset")
+}
+
+/// The experiment that separates a track tilt from an encoder offset together with
+/// a force offset: what scales with the cart's mass.
+pub const TILT_BESIDE_OFFSETS: &str =
+    "a run with a known mass added to the cart (or a spirit level on the track): a tilt \
+     pulls the cart with M g sin(angle), which grows with the mass, an amplifier's force \
+     offset does not, and an encoder offset moves the angle reading only";
+
 /// How far the declared parameters, each anywhere within its tolerance
 /// ([`TOLERANCES`]), can move parameter `param` of an effect of this form from
 /// neutral; `None` for one they cannot make. While the cart moves, a force offset

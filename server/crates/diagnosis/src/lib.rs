@@ -306,7 +306,9 @@ pub fn diagnose(
         annotate_correlates(&data, &nominal_local, &mut windows);
     }
     let findings = if significant {
-        findings(&prob, &cands, &sel, &windows)
+        let mut f = findings(&prob, &cands, &sel, &windows);
+        tilt_for_offsets(&prob, &cands, &sel, &mut f);
+        f
     } else {
         Vec::new()
     };
@@ -604,6 +606,92 @@ fn choose_method(
         closed,
     };
     (method, noise::floors(data, nominal, method, ropts))
+}
+
+/// With the rod on, a track tilt `a` is an encoder offset `-a` together with a force
+/// offset `-M g sin a` on the cart (seed eq. 1 with the tilt, `rt_loop::plant`: the
+/// rod's gravity torque acts on `theta + a`, the cart feels `-M g sin a`; the two
+/// differ only in the coupling's `cos theta`, by `a theta`). Both offsets found are
+/// then also a tilt beside another force offset: the tilt joins the encoder offset's
+/// alternatives, with the pair's improvement, when that pair replays the held-out
+/// part as well (within [`select::LOOK_ALIKE`]).
+fn tilt_for_offsets(
+    prob: &Problem,
+    cands: &[Candidate],
+    sel: &Selection,
+    findings: &mut [Finding],
+) {
+    let Some(last) = sel.steps.last() else {
+        return;
+    };
+    let effect = |t: &select::Term| cands[t.candidate].effect;
+    let found: Vec<&str> = last.model.terms.iter().map(effect).collect();
+    let position = |e: &str| cands.iter().position(|c| c.effect == e);
+    let (Some(tilt), Some(offset), Some(force)) = (
+        position("track_tilt"),
+        found.iter().position(|e| *e == "angle_sensor_offset"),
+        found.iter().position(|e| *e == "force_offset"),
+    ) else {
+        return;
+    };
+    if !candidates::alike_beside("angle_sensor_offset", "track_tilt", &found, prob.data) {
+        return;
+    }
+    let p = &prob.data.params;
+    let a = -last.model.terms[offset].values[0];
+    let mut terms = last.model.terms.clone();
+    terms[offset] = select::Term {
+        candidate: tilt,
+        values: vec![a],
+    };
+    terms[force].values[0] += p.total_mass() * p.g * a.sin();
+    let beside = terms[force].values[0];
+    let within = |c: usize, v: &[f64]| {
+        cands[c]
+            .params
+            .iter()
+            .zip(v)
+            .all(|(q, x)| (q.lo..=q.hi).contains(x))
+    };
+    if !terms.iter().all(|t| within(t.candidate, &t.values)) {
+        return;
+    }
+    let (_, score, _) = prob.held_out(&prob.model(cands, &terms));
+    // (A diverged replay's NaN score is no match either.)
+    let matches = score <= last.model.score * (1.0 + select::LOOK_ALIKE);
+    if !matches {
+        return;
+    }
+    let Some(f) = findings
+        .iter_mut()
+        .find(|f| f.effect == "angle_sensor_offset")
+    else {
+        return;
+    };
+    // A tilt fitted alone as the encoder offset's look-alike gives way to the pair's
+    // equivalent, and so does the experiment that would separate the two alone.
+    f.evidence.push_str(&format!(
+        " With the force offset found beside it, this encoder offset is also a track tilt \
+         of {} rad beside a force offset of {} N: a tilt both turns the rod's rest angle \
+         from the track's normal and pulls the cart with M g sin(angle).",
+        report::fmt_num(a),
+        report::fmt_num(beside)
+    ));
+    f.alternatives.retain(|x| x.effect != "track_tilt");
+    f.alternatives.push(Alternative {
+        effect: "track_tilt".into(),
+        parameters: named(&cands[tilt], &[a]),
+        improvement: f.improvement,
+    });
+    let alone = separating_experiment("angle_sensor_offset", "track_tilt", prob.data);
+    let mut texts: Vec<String> = f
+        .separating_experiment
+        .take()
+        .map(|e| e.split(" | ").map(str::to_string).collect())
+        .unwrap_or_default();
+    texts.retain(|e| Some(e) != alone.as_ref());
+    texts.push(candidates::TILT_BESIDE_OFFSETS.to_string());
+    f.separating_experiment = Some(texts.join(" | "));
 }
 
 /// The base horizon of multiple shooting (samples).

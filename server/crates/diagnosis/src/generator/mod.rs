@@ -604,13 +604,16 @@ pub fn score(case: &Case, outcome: &super::Outcome, seconds: f64) -> CaseScore {
     // A finding stands for a concealed effect it lists among its alternatives when
     // the experiment cannot tell the two apart: by this kind's design (`look_alike`)
     // or by the physics the report itself goes by
-    // (`candidates::structural_look_alike`, a delay and a lag within a closed loop).
+    // (`candidates::structural_look_alike`, a delay and a lag within a closed loop;
+    // `candidates::alike_beside`, an encoder offset and a tilt beside a force offset).
     let data = super::data::Data::new(&case.recording, &RigParams::default()).ok();
+    let found_here: Vec<&str> = found.iter().map(String::as_str).collect();
     let alike = |a: &str, b: &str| {
         look_alike(case.kind, a, b)
-            || data
-                .as_ref()
-                .is_some_and(|d| super::candidates::structural_look_alike(a, b, d))
+            || data.as_ref().is_some_and(|d| {
+                super::candidates::structural_look_alike(a, b, d)
+                    || super::candidates::alike_beside(a, b, &found_here, d)
+            })
     };
     let stands_for = |d: &super::report::Finding, name: &str| {
         d.effect == name

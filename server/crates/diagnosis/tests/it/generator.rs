@@ -410,3 +410,89 @@ fn a_finding_stands_for_its_alternative_only_where_the_physics_makes_them_alike(
     out.report.diagnosis = vec![delay_beside(Vec::new())];
     assert!(!score(&closed, &out, 0.0).right(), "lag not listed");
 }
+
+/// A track tilt `a` with the rod on is an encoder offset `-a` beside a force offset
+/// `-M g sin a` (seed eq. 1 with the tilt): the two replays of a gantry run agree
+/// to a small part of what either moves the replay by.
+#[test]
+fn a_tilt_is_an_encoder_offset_beside_a_force_offset() {
+    use diagnosis::data::Data;
+    use diagnosis::replay::{predict, Method, Model, Opts};
+    use rt_loop::effects::Effects;
+    let case = exact_case(1000, Kind::Gantry, 0);
+    let data = Data::new(&case.recording, &RigParams::default()).expect("data");
+    let p = &data.params;
+    let a = 0.03;
+    let model = |effects: Effects| Model {
+        params: p.clone(),
+        effects,
+    };
+    let tilted = model(Effects {
+        track_tilt_rad: a,
+        ..Effects::default()
+    });
+    let offsets = model(Effects {
+        angle_offset_rad: -a,
+        force_offset_n: -p.total_mass() * p.g * a.sin(),
+        ..Effects::default()
+    });
+    let method = Method::Shooting {
+        horizon: 500,
+        closed: true,
+    };
+    let run = |m: &Model| predict(&data, m, method, 0..data.len(), Opts::default());
+    let (t, o, n) = (run(&tilted), run(&offsets), run(&model(Effects::default())));
+    let rms = |a: &[f64], b: &[f64]| {
+        (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / a.len() as f64).sqrt()
+    };
+    let apart = rms(&t.x, &o.x);
+    let moved = rms(&t.x, &n.x);
+    assert!(
+        apart < 0.02 * moved,
+        "x: {apart} apart, the tilt moves it {moved}"
+    );
+    // The encoder reads the same angle in both.
+    let apart = rms(&t.theta, &o.theta);
+    let moved = rms(&t.theta, &n.theta);
+    assert!(
+        apart < 0.02 * moved,
+        "theta: {apart} apart, the tilt moves it {moved}"
+    );
+}
+
+/// The generator's gantry with a force offset and a 45 mrad tilt, with nuisance, is
+/// diagnosed as an encoder offset beside a force offset: the report lists the tilt
+/// that pair is, within 25 %, and the benchmark counts the pair found.
+#[test]
+fn a_tilt_found_as_an_encoder_offset_beside_a_force_offset_is_listed() {
+    use diagnosis::generator::score;
+    let case = nuisance_case(1004, Kind::Gantry, 2);
+    let out = diagnosed(&case);
+    let Some(f) = out
+        .report
+        .diagnosis
+        .iter()
+        .find(|f| f.effect == "angle_sensor_offset")
+    else {
+        // Named as the tilt itself: nothing to list.
+        assert!(score(&case, &out, 0.0).right(), "{}", out.report.summary());
+        return;
+    };
+    let tilt = f
+        .alternatives
+        .iter()
+        .find(|a| a.effect == "track_tilt")
+        .unwrap_or_else(|| panic!("{}", out.report.summary()));
+    let truth = case
+        .effects
+        .iter()
+        .find(|e| e.effect == "track_tilt")
+        .map(|e| e.parameters["angle_rad"])
+        .expect("the case conceals a tilt");
+    let got = tilt.parameters["angle_rad"];
+    assert!(
+        (got - truth).abs() <= 0.25 * truth.abs(),
+        "{got} vs {truth}"
+    );
+    assert!(score(&case, &out, 0.0).right(), "{}", out.report.summary());
+}
