@@ -621,55 +621,19 @@ fn tilt_for_offsets(
     sel: &Selection,
     findings: &mut [Finding],
 ) {
-    let Some(last) = sel.steps.last() else {
+    let Some((tilt, a, beside)) = sel
+        .steps
+        .last()
+        .and_then(|l| equivalent_tilt(prob, cands, l))
+    else {
         return;
     };
-    let effect = |t: &select::Term| cands[t.candidate].effect;
-    let found: Vec<&str> = last.model.terms.iter().map(effect).collect();
-    let position = |e: &str| cands.iter().position(|c| c.effect == e);
-    let (Some(tilt), Some(offset), Some(force)) = (
-        position("track_tilt"),
-        found.iter().position(|e| *e == "angle_sensor_offset"),
-        found.iter().position(|e| *e == "force_offset"),
-    ) else {
-        return;
-    };
-    if !candidates::alike_beside("angle_sensor_offset", "track_tilt", &found, prob.data) {
-        return;
-    }
-    let p = &prob.data.params;
-    let a = -last.model.terms[offset].values[0];
-    let mut terms = last.model.terms.clone();
-    terms[offset] = select::Term {
-        candidate: tilt,
-        values: vec![a],
-    };
-    terms[force].values[0] += p.total_mass() * p.g * a.sin();
-    let beside = terms[force].values[0];
-    let within = |c: usize, v: &[f64]| {
-        cands[c]
-            .params
-            .iter()
-            .zip(v)
-            .all(|(q, x)| (q.lo..=q.hi).contains(x))
-    };
-    if !terms.iter().all(|t| within(t.candidate, &t.values)) {
-        return;
-    }
-    let (_, score, _) = prob.held_out(&prob.model(cands, &terms));
-    // (A diverged replay's NaN score is no match either.)
-    let matches = score <= last.model.score * (1.0 + select::LOOK_ALIKE);
-    if !matches {
-        return;
-    }
     let Some(f) = findings
         .iter_mut()
         .find(|f| f.effect == "angle_sensor_offset")
     else {
         return;
     };
-    // A tilt fitted alone as the encoder offset's look-alike gives way to the pair's
-    // equivalent, and so does the experiment that would separate the two alone.
     f.evidence.push_str(&format!(
         " With the force offset found beside it, this encoder offset is also a track tilt \
          of {} rad beside a force offset of {} N: a tilt both turns the rod's rest angle \
@@ -677,6 +641,8 @@ fn tilt_for_offsets(
         report::fmt_num(a),
         report::fmt_num(beside)
     ));
+    // A tilt fitted alone as the encoder offset's look-alike gives way to the pair's
+    // equivalent, and so does the experiment that would separate the two alone.
     f.alternatives.retain(|x| x.effect != "track_tilt");
     f.alternatives.push(Alternative {
         effect: "track_tilt".into(),
@@ -692,6 +658,53 @@ fn tilt_for_offsets(
     texts.retain(|e| Some(e) != alone.as_ref());
     texts.push(candidates::TILT_BESIDE_OFFSETS.to_string());
     f.separating_experiment = Some(texts.join(" | "));
+}
+
+/// The tilt (its candidate, angle (rad) and the force offset (N) beside it) that
+/// the final model's encoder and force offsets are, if that pair replays the
+/// held-out part as well as they do.
+fn equivalent_tilt(
+    prob: &Problem,
+    cands: &[Candidate],
+    last: &select::Step,
+) -> Option<(usize, f64, f64)> {
+    let found: Vec<&str> = last
+        .model
+        .terms
+        .iter()
+        .map(|t| cands[t.candidate].effect)
+        .collect();
+    // (A tilt found as well leaves no pair to read as one.)
+    if found.contains(&"track_tilt")
+        || !candidates::alike_beside("angle_sensor_offset", "track_tilt", &found, prob.data)
+    {
+        return None;
+    }
+    let tilt = cands.iter().position(|c| c.effect == "track_tilt")?;
+    let offset = found.iter().position(|e| *e == "angle_sensor_offset")?;
+    let force = found.iter().position(|e| *e == "force_offset")?;
+    let p = &prob.data.params;
+    let a = -last.model.terms[offset].values[0];
+    let mut terms = last.model.terms.clone();
+    terms[offset] = select::Term {
+        candidate: tilt,
+        values: vec![a],
+    };
+    terms[force].values[0] += p.total_mass() * p.g * a.sin();
+    let in_box = |t: &select::Term| {
+        cands[t.candidate]
+            .params
+            .iter()
+            .zip(&t.values)
+            .all(|(q, x)| (q.lo..=q.hi).contains(x))
+    };
+    if !terms.iter().all(in_box) {
+        return None;
+    }
+    let (_, score, _) = prob.held_out(&prob.model(cands, &terms));
+    // (A diverged replay's NaN score is no match either.)
+    let matches = score <= last.model.score * (1.0 + select::LOOK_ALIKE);
+    matches.then(|| (tilt, a, terms[force].values[0]))
 }
 
 /// The base horizon of multiple shooting (samples).
