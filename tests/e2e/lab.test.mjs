@@ -414,6 +414,24 @@ test("student: the rig's run differs from its model; Diagnose names the conceale
   assert.match(await lagCharts.first().locator(".u-legend").textContent(), /lag \(ms\)/);
   assert.match(await page.locator("#diagnosis-horizons").textContent(), /declared controller/);
 
+  // Zoom by dragging across the first chart: both charts show the dragged span.
+  const over = charts.first().locator(".u-over");
+  await over.scrollIntoViewIfNeeded();
+  const box = await over.boundingBox();
+  await page.mouse.move(box.x + box.width * 0.3, box.y + box.height / 2);
+  await page.mouse.down();
+  await page.mouse.move(box.x + box.width * 0.5, box.y + box.height / 2, { steps: 5 });
+  await page.mouse.up();
+  const span = async (c) => Number(await c.getAttribute("data-x-max")) - Number(await c.getAttribute("data-x-min"));
+  const zoomed = await span(charts.first());
+  assert.ok(zoomed > 1.5 && zoomed < 3.5, `a drag over a fifth of 12 s shows about 2.4 s (${zoomed} s)`);
+  assert.ok(Math.abs((await span(charts.nth(1))) - zoomed) < 1e-6, "the other chart follows");
+  await charts.first().getByRole("button", { name: "Show everything" }).click();
+
+  await page.locator("#diagnosis").scrollIntoViewIfNeeded();
+  await shot("student-diagnosis");
+  await page.locator("#diagnosis").screenshot({ path: join(SHOTS, "student-diagnosis-section.png") });
+
   // An unexplained answer says how much the best correction leaves, and where (the
   // server's answer, its verdict and remaining mismatch rewritten on the way).
   await page.route(diagnoseUrl, async (route) => {
@@ -435,23 +453,22 @@ test("student: the rig's run differs from its model; Diagnose names the conceale
   assert.match(left, /Left unexplained: 6\.4 noise floors on the held-out part, against 21\.5 noise floors for the declared model; the best correction removed 70 % of the error\./, left);
   assert.match(await page.locator("#diagnosis-remaining tbody tr").first().textContent(), /4\.5.*6\.25.*x.*9\.1.*at high cart speed/);
 
-  // Zoom by dragging across the first chart: both charts show the dragged span.
-  const over = charts.first().locator(".u-over");
-  await over.scrollIntoViewIfNeeded();
-  const box = await over.boundingBox();
-  await page.mouse.move(box.x + box.width * 0.3, box.y + box.height / 2);
-  await page.mouse.down();
-  await page.mouse.move(box.x + box.width * 0.5, box.y + box.height / 2, { steps: 5 });
-  await page.mouse.up();
-  const span = async (c) => Number(await c.getAttribute("data-x-max")) - Number(await c.getAttribute("data-x-min"));
-  const zoomed = await span(charts.first());
-  assert.ok(zoomed > 1.5 && zoomed < 3.5, `a drag over a fifth of 12 s shows about 2.4 s (${zoomed} s)`);
-  assert.ok(Math.abs((await span(charts.nth(1))) - zoomed) < 1e-6, "the other chart follows");
-  await charts.first().getByRole("button", { name: "Show everything" }).click();
-
-  await page.locator("#diagnosis").scrollIntoViewIfNeeded();
-  await shot("student-diagnosis");
-  await page.locator("#diagnosis").screenshot({ path: join(SHOTS, "student-diagnosis-section.png") });
+  // An effect no larger than the declared parameters' tolerances make is said to be
+  // those tolerances, not a mismatch.
+  await page.route(diagnoseUrl, async (route) => {
+    const res = await route.fetch();
+    const body = await res.json();
+    body.report.verdict = "no_significant_mismatch";
+    body.report.diagnosis = [];
+    body.report.within_tolerances = { effect: "force_offset", parameters: { offset_n: 0.08 }, floors: 1.4, nominal_floors: 5.9 };
+    await route.fulfill({ response: res, json: body });
+  });
+  await diagnose.click();
+  await page.locator('#diagnosis-verdict[data-verdict="no_significant_mismatch"]').waitFor({ timeout: 60000 });
+  await page.unroute(diagnoseUrl);
+  assert.match(await page.locator("#diagnosis-findings").textContent(), /tolerances/);
+  const tolerated = await page.locator("#diagnosis-tolerated").textContent();
+  assert.match(tolerated, /force_offset \(offset_n = 0\.0800 N\) takes the held-out error from 5\.9 noise floors to 1\.4 noise floors/, tolerated);
 
   // On a phone the findings stack and nothing scrolls sideways.
   await phoneSized();
