@@ -168,9 +168,17 @@ function scaleOf(signal: string): { k: number; unit: string; label: string } {
 
 /** Entries with x first, then θ, then any other signal. */
 function bySignal<T>(m: Record<string, T>): [string, T][] {
-  const rank = (k: string) => (k === "x" ? 0 : k === "theta" ? 1 : 2);
-  return Object.entries(m).sort(([a], [b]) => rank(a) - rank(b) || a.localeCompare(b));
+  return Object.entries(m).sort(([a], [b]) => signalOrder(a, b));
 }
+
+/** x first, then θ, then any other signal by name. */
+function signalOrder(a: string, b: string): number {
+  const rank = (k: string) => (k === "x" ? 0 : k === "theta" ? 1 : 2);
+  return rank(a) - rank(b) || a.localeCompare(b);
+}
+
+/** A signal's symbol on the page. */
+const symbolOf = (s: string) => (s === "theta" ? "θ" : s);
 
 // ---- the parts of the answer --------------------------------------------------
 
@@ -232,7 +240,7 @@ function fitView(d: Diagnosis): HTMLElement {
     const floor = d.noise_floor[s];
     const v = (x: number | undefined) => (x === undefined ? "—" : `${fmt(x * k, 3)} ${unit}`);
     return [
-      s === "theta" ? "θ" : s,
+      symbolOf(s),
       v(b),
       v(a),
       b > 0 && a !== undefined ? `${a <= b ? "−" : "+"}${fmt((100 * Math.abs(b - a)) / b, 0)} %` : "—",
@@ -257,7 +265,7 @@ const floors = (v: number) => `${fmt(v, 1)} noise floor${v === 1 ? "" : "s"}`;
 function windowTable(w: Window[], caption?: string): HTMLElement {
   return table(
     ["From (s)", "To (s)", "Signal", "Score (× noise floor)", "Where"],
-    w.map((x) => [fmt(x.t_start, 3), fmt(x.t_end, 3), x.signal === "theta" ? "θ" : x.signal, fmt(x.score, 1), x.note]),
+    w.map((x) => [fmt(x.t_start, 3), fmt(x.t_end, 3), symbolOf(x.signal), fmt(x.score, 1), x.note]),
     caption,
   );
 }
@@ -298,7 +306,7 @@ const ms = (s: number) => `${fmt(1e3 * s, 1)} ms`;
  */
 function residualView(tests: ResidualTest[]): HTMLElement {
   const rows = tests.map((r) => [
-    r.signal === "theta" ? "θ" : r.signal,
+    symbolOf(r.signal),
     `${r.white ? "white" : "not white"}: peak ${fmt(r.autocorrelation_peak, 2)} at ${ms(r.autocorrelation_lag_s)}`,
     `${r.input_correlated ? "correlated" : "within the band"}: peak ${fmt(r.input_correlation_peak, 2)} at ${ms(r.input_correlation_lag_s)}`,
     `± ${fmt(r.band, 3)}`,
@@ -314,7 +322,7 @@ function residualView(tests: ResidualTest[]): HTMLElement {
     .map((r) => {
       const max = (r.input_correlation.length - 1) / 2;
       const lags = r.input_correlation.map((_, i) => 1e3 * (i - max) * r.grid_s);
-      const sym = r.signal === "theta" ? "θ" : r.signal;
+      const sym = symbolOf(r.signal);
       const band = r.input_correlation.map(() => r.band);
       const defs: SeriesDef[] = [
         { label: `${sym} residual × force`, unit: "", color: "#7c3aed" },
@@ -338,7 +346,7 @@ function residualView(tests: ResidualTest[]): HTMLElement {
 
 /** The ladder of prediction horizons: each one's noise floor and the declared model's miss. */
 function horizonsView(hs: HorizonFloor[]): HTMLElement {
-  const signals = [...new Set(hs.flatMap((x) => Object.keys(x.floor)))].sort((a, b) => (a === "x" ? -1 : b === "x" ? 1 : a.localeCompare(b)));
+  const signals = [...new Set(hs.flatMap((x) => Object.keys(x.floor)))].sort(signalOrder);
   const v = (m: Record<string, number>, s: string) => {
     const { k, unit } = scaleOf(s);
     return m[s] === undefined ? "—" : `${fmt(m[s] * k, 3)} ${unit}`;
@@ -349,7 +357,7 @@ function horizonsView(hs: HorizonFloor[]): HTMLElement {
     ...signals.flatMap((s) => [v(x.floor, s), v(x.nominal, s)]),
   ]);
   const heads = signals.flatMap((s) => {
-    const sym = s === "theta" ? "θ" : s;
+    const sym = symbolOf(s);
     return [`${sym} noise floor`, `${sym} declared model`];
   });
   const t = table(
@@ -437,7 +445,7 @@ function chartsView(d: Diagnosis): HTMLElement {
   for (const [s, p] of bySignal(d.plot.signals)) {
     const { k, unit, label } = scaleOf(s);
     const sc = (v: (number | null)[]) => v.map((x) => (typeof x === "number" && Number.isFinite(x) ? x * k : null));
-    const sym = s === "theta" ? "θ" : s;
+    const sym = symbolOf(s);
     const defs: SeriesDef[] = [
       // Wide and pale under the models: where the corrected model matches it, both show.
       { label: `${sym} recording`, unit, color: "rgba(17, 24, 39, 0.45)", width: 4 },
