@@ -41,6 +41,7 @@ use rt_loop::effects::Effects;
 use rt_loop::recording::Recording;
 use rt_loop::RigParams;
 use select::{Problem, Selection};
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -164,7 +165,7 @@ pub fn diagnose(
     let cands = candidates::vocabulary(&data);
     let nominal_full = predict(&data, &nominal, method, 0..n, ropts);
     let local = Local::new(&data, &nominal, method, opts, ropts, &floor_values);
-    let nominal_local = local.predict(&data, &nominal, &nominal_full, method, ropts);
+    let nominal_local = local.predict(&data, &nominal, &nominal_full, ropts);
     let mut windows = locate::windows(&data, &nominal_local, &local.floors, 8);
     // The candidate fits of the first search, so that a second one (on the shortest
     // horizons, below) counts on from them.
@@ -347,7 +348,7 @@ pub fn diagnose(
             (1.0 - final_model.score / sel.nominal.score.max(1e-12)).clamp(0.0, 1.0),
         ),
         windows: {
-            let c = local.predict(&data, &corrected_model, &corrected_full, method, ropts);
+            let c = local.predict(&data, &corrected_model, &corrected_full, ropts);
             let mut w = locate::windows(&data, &c, &local.floors, 4);
             annotate_correlates(&data, &c, &mut w);
             w
@@ -718,7 +719,8 @@ fn shooting_samples(data: &Data, opts: &Options) -> usize {
 /// with a 2 cm bump, `tests/data/edge/cart_bump_e09`: one window, 97 % of the run);
 /// a short prediction misses only where the model does.
 struct Local {
-    method: Method,
+    /// Its own method, where the replay method is not already local.
+    own: Option<Method>,
     /// Noise floor per signal (m, rad) of that replay.
     floors: Vec<(Signal, f64)>,
 }
@@ -734,36 +736,38 @@ impl Local {
     ) -> Self {
         match method {
             Method::ClosedLoop => {
-                let method = Method::Shooting {
+                let own = Method::Shooting {
                     horizon: shooting_samples(data, opts),
                     closed: true,
                 };
-                let floors = noise::floors(data, nominal, method, ropts)
+                let floors = noise::floors(data, nominal, own, ropts)
                     .iter()
                     .map(|(s, f)| (*s, f.total()))
                     .collect();
-                Local { method, floors }
+                Local {
+                    own: Some(own),
+                    floors,
+                }
             }
             _ => Local {
-                method,
+                own: None,
                 floors: floors.to_vec(),
             },
         }
     }
 
-    /// `model`'s local replay; `full` when the replay method is already local.
-    fn predict(
+    /// `model`'s local replay: `full`, its replay by the replay method, where that
+    /// is already local.
+    fn predict<'a>(
         &self,
         data: &Data,
         model: &Model,
-        full: &Prediction,
-        method: Method,
+        full: &'a Prediction,
         ropts: Opts,
-    ) -> Prediction {
-        if self.method == method {
-            full.clone()
-        } else {
-            predict(data, model, self.method, 0..data.len(), ropts)
+    ) -> Cow<'a, Prediction> {
+        match self.own {
+            Some(m) => Cow::Owned(predict(data, model, m, 0..data.len(), ropts)),
+            None => Cow::Borrowed(full),
         }
     }
 }
@@ -961,6 +965,7 @@ fn findings(
 ) -> Vec<Finding> {
     let dt = prob.data.dt;
     let (t_split, t_end) = (prob.held.start as f64 * dt, prob.data.duration());
+    let replay = prob.describe();
     let mut out = Vec::new();
     for (i, step) in sel.steps.iter().enumerate() {
         let Some(term) = step.model.terms.last() else {
@@ -1011,9 +1016,8 @@ fn findings(
         };
         let evidence = format!(
             "{}: {meanings}. Fitted by Levenberg-Marquardt on 0-{t_split:.1} s; on the held-out \
-             {t_split:.1}-{t_end:.1} s: {held} ({}).{located}",
+             {t_split:.1}-{t_end:.1} s: {held} ({replay}).{located}",
             c.meaning,
-            prob.describe(),
         );
         let alternatives: Vec<Alternative> = step
             .alternatives

@@ -10,6 +10,7 @@ use super::fit::{fit, Budget, Grid, EXTRA_STARTS};
 use super::horizons::{all_segments, predict_sharing, Donor, Horizon};
 use super::noise::rms_error;
 use super::replay::{predict, predict_segments, Method, Model, Opts, Prediction};
+use super::report::round_sig;
 use rayon::prelude::*;
 use std::ops::Range;
 
@@ -87,12 +88,6 @@ pub struct Problem<'a> {
     pub horizons: Vec<Horizon>,
 }
 
-/// A duration (s) in as few digits as it needs: 0.25, 1, 2.
-fn seconds(s: f64) -> String {
-    let t = format!("{s:.3}");
-    t.trim_end_matches('0').trim_end_matches('.').to_string()
-}
-
 /// Cauchy's loss `c^2 ln(1 + (z/c)^2)`: `z^2` for small residuals, logarithmic for
 /// outliers.
 #[inline]
@@ -148,7 +143,7 @@ impl Problem<'_> {
                 .horizons
                 .iter()
                 .filter(|h| h.closed() == closed)
-                .map(|h| seconds(h.samples as f64 * dt))
+                .map(|h| round_sig(h.samples as f64 * dt).to_string())
                 .collect();
             match s.as_slice() {
                 [] => None,
