@@ -47,6 +47,10 @@ pub struct Args {
     /// velocity estimate), without it (the replay model itself), or both.
     #[arg(long, value_enum, default_value_t = NuisanceMode::Both)]
     pub nuisance: NuisanceMode,
+    /// With `--generated`: only these parts of the nuisance (comma-separated; all
+    /// by default), to see which of them hides an effect.
+    #[arg(long, value_enum, value_delimiter = ',', value_name = "PART")]
+    pub nuisance_parts: Vec<NuisancePart>,
     /// With multiple shooting, fit and compare on the ladder's refined horizons
     /// (start states and declared parameters fitted as nuisance): the default,
     /// accepted for scripts written when it was not.
@@ -82,6 +86,21 @@ pub enum NuisanceMode {
     Without,
 }
 
+/// A part of the generator's nuisance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum NuisancePart {
+    /// Parameters within their tolerances.
+    Parameters,
+    /// The finer integrator.
+    Integrator,
+    /// Sensor noise before the encoders' rounding.
+    Noise,
+    /// Sampling jitter.
+    Jitter,
+    /// The velocity estimate's other discretisation.
+    Velocity,
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     if !(0.2..=0.9).contains(&args.train_fraction) {
         anyhow::bail!(
@@ -100,7 +119,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ..Options::default()
     };
     if let Some(n) = args.generated {
-        return benchmark(n, &opts, args.nuisance, &args.experiments);
+        return benchmark(
+            n,
+            &opts,
+            args.nuisance,
+            &args.nuisance_parts,
+            &args.experiments,
+        );
     }
     let path = args
         .recording
@@ -164,12 +189,26 @@ fn benchmark(
     _n: u64,
     _opts: &Options,
     _nuisance: NuisanceMode,
+    _parts: &[NuisancePart],
     _experiments: &[String],
 ) -> anyhow::Result<()> {
     anyhow::bail!(
         "--generated: this build has no recording generator; build with \
          `cargo build --release -p server --features generator`"
     )
+}
+
+/// The generator's name for a part of its nuisance.
+#[cfg(feature = "generator")]
+fn part_of(part: generator::Part) -> NuisancePart {
+    use generator::Part;
+    match part {
+        Part::Parameters => NuisancePart::Parameters,
+        Part::Integrator => NuisancePart::Integrator,
+        Part::Noise => NuisancePart::Noise,
+        Part::Jitter => NuisancePart::Jitter,
+        Part::Velocity => NuisancePart::Velocity,
+    }
 }
 
 /// Score the diagnosis over generated recordings: `n` seeds per experiment type
@@ -181,13 +220,15 @@ fn benchmark(
     n: u64,
     opts: &Options,
     nuisance: NuisanceMode,
+    parts: &[NuisancePart],
     experiments: &[String],
 ) -> anyhow::Result<()> {
     let kinds: Vec<Kind> = Kind::ALL
         .into_iter()
         .filter(|k| experiments.is_empty() || experiments.iter().any(|e| e == k.name()))
         .collect();
-    use generator::{Spec, Summary};
+    use generator::{Nuisance, Spec, Summary};
+    let typical = Nuisance::TYPICAL.only(|part| parts.is_empty() || parts.contains(&part_of(part)));
     let modes: &[bool] = match nuisance {
         NuisanceMode::Both => &[false, true],
         NuisanceMode::With => &[true],
@@ -195,21 +236,26 @@ fn benchmark(
     };
     let mut summaries: Vec<(bool, Summary)> = Vec::new();
     for &with in modes {
-        println!("== {} nuisance", if with { "with" } else { "without" });
+        match (with, parts.is_empty()) {
+            (false, _) => println!("== without nuisance"),
+            (true, true) => println!("== with nuisance"),
+            (true, false) => println!("== with nuisance: {parts:?} only"),
+        }
+        let nuisance = if with { typical } else { Nuisance::NONE };
         let mut scores = Vec::new();
         for &kind in &kinds {
             let mut specs: Vec<Spec> = (0..=2)
                 .map(|effects| Spec {
                     effects,
                     extra: false,
-                    nuisance: with,
+                    nuisance,
                 })
                 .collect();
             if kind.shows_extra() {
                 specs.push(Spec {
                     effects: 0,
                     extra: true,
-                    nuisance: with,
+                    nuisance,
                 });
             }
             for spec in specs {

@@ -1,7 +1,8 @@
 //! Debugging aid for the diagnosis: one generated case, with its replay method,
 //! noise floors, the nominal held-out score and every candidate's score alone.
 //! `cargo run --release -p diagnosis --example diag_case -- gantry 1001 1` (`NUISANCE=1`
-//! for the truth with its nuisance)
+//! for the truth with its nuisance, `NUISANCE=pv` for its parameters and velocity
+//! estimate only)
 
 use diagnosis::generator::{generate, Kind};
 use diagnosis::{diagnose, Options};
@@ -33,7 +34,7 @@ fn main() {
         diagnosis::generator::Spec {
             effects: n,
             extra: false,
-            nuisance: std::env::var("NUISANCE").is_ok_and(|v| v == "1"),
+            nuisance: nuisance_of(std::env::var("NUISANCE").unwrap_or_default().as_str()),
         },
     );
     println!("truth: {:?}", case.effects);
@@ -60,6 +61,25 @@ fn main() {
         "{}",
         serde_json::to_string_pretty(&out.report).unwrap_or_default()
     );
+}
+
+/// `NUISANCE`: `1` the whole nuisance; else the letters of the parts kept
+/// (`p`arameters, `i`ntegrator, `n`oise, `j`itter, `v`elocity); unset none.
+fn nuisance_of(v: &str) -> diagnosis::generator::Nuisance {
+    use diagnosis::generator::{Nuisance, Part};
+    if v == "1" {
+        return Nuisance::TYPICAL;
+    }
+    Nuisance::TYPICAL.only(|part| {
+        let letter = match part {
+            Part::Parameters => 'p',
+            Part::Integrator => 'i',
+            Part::Noise => 'n',
+            Part::Jitter => 'j',
+            Part::Velocity => 'v',
+        };
+        v.contains(letter)
+    })
 }
 
 /// One line per generated case: truth, nominal score, the best three singles.

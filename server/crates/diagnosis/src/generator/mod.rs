@@ -18,7 +18,8 @@ use rt_loop::recording::{ExperimentKind, Recording, Sidecar};
 use rt_loop::reference::{Input, Reference};
 use rt_loop::sim::{simulate, Drive, Experiment};
 use rt_loop::{Configuration, RigParams};
-use truth::{Extra, Nuisance, Pid};
+use truth::{Extra, Pid};
+pub use truth::{Nuisance, Part};
 
 /// The experiment types.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -169,20 +170,21 @@ pub struct Case {
     pub effects: Vec<NamedEffect>,
     /// Physics outside the vocabulary the truth has.
     pub extras: Vec<Extra>,
-    /// Whether the truth had the nuisance.
+    /// Whether the truth had any nuisance.
     pub nuisance: bool,
     pub recording: Recording,
 }
 
 /// What a case conceals.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Spec {
     /// Effects of the vocabulary (0, 1 or 2).
     pub effects: usize,
     /// One physics outside the vocabulary instead of the effects.
     pub extra: bool,
-    /// The truth differs from the declared model by nuisance.
-    pub nuisance: bool,
+    /// How the truth differs from the declared model beside its effects
+    /// ([`Nuisance::NONE`]: not at all, [`Nuisance::TYPICAL`]: as a real rig does).
+    pub nuisance: Nuisance,
 }
 
 fn signed(rng: &mut StdRng, lo: f64, hi: f64) -> f64 {
@@ -377,7 +379,7 @@ pub fn generate(seed: u64, kind: Kind, n_effects: usize) -> Case {
         Spec {
             effects: n_effects,
             extra: false,
-            nuisance: false,
+            nuisance: Nuisance::NONE,
         },
     )
 }
@@ -497,11 +499,7 @@ pub fn generate_with(seed: u64, kind: Kind, spec: Spec) -> Case {
     } else {
         Vec::new()
     };
-    let nuisance = if spec.nuisance {
-        Nuisance::TYPICAL
-    } else {
-        Nuisance::NONE
-    };
+    let nuisance = spec.nuisance;
     // With an offset the encoder reads theta0 + offset at rest: the sidecar's initial
     // state is what the recording shows, so the true start is the same rod angle.
     let mut rec = if nuisance.is_none() && extras.is_empty() && pid.is_none() {
@@ -544,7 +542,7 @@ pub fn generate_with(seed: u64, kind: Kind, spec: Spec) -> Case {
         kind,
         effects: chosen,
         extras,
-        nuisance: spec.nuisance,
+        nuisance: !spec.nuisance.is_none(),
         recording,
     }
 }

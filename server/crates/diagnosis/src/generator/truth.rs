@@ -71,6 +71,47 @@ impl Nuisance {
     pub fn is_none(&self) -> bool {
         *self == Self::NONE
     }
+
+    /// This nuisance with only the parts `keep` accepts, the others as the replay
+    /// model has them: which part hides an effect. The parts left out draw no
+    /// random numbers, so the kept ones' draws differ from the whole nuisance's.
+    pub fn only(self, keep: impl Fn(Part) -> bool) -> Nuisance {
+        let none = Self::NONE;
+        Nuisance {
+            parameters: self.parameters && keep(Part::Parameters),
+            substeps: if keep(Part::Integrator) {
+                self.substeps
+            } else {
+                none.substeps
+            },
+            noise_counts: if keep(Part::Noise) {
+                self.noise_counts
+            } else {
+                none.noise_counts
+            },
+            jitter: if keep(Part::Jitter) {
+                self.jitter
+            } else {
+                none.jitter
+            },
+            trapezoidal_velocity: self.trapezoidal_velocity && keep(Part::Velocity),
+        }
+    }
+}
+
+/// The parts of a [`Nuisance`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Part {
+    /// Parameters within their tolerances.
+    Parameters,
+    /// The finer integrator.
+    Integrator,
+    /// Sensor noise before the encoders' rounding.
+    Noise,
+    /// Sampling jitter.
+    Jitter,
+    /// The velocity estimate's other discretisation.
+    Velocity,
 }
 
 /// Physics outside the effect vocabulary.

@@ -112,11 +112,15 @@ fn nuisance_case(seed: u64, kind: Kind, effects: usize) -> diagnosis::generator:
 }
 
 fn case_of(seed: u64, kind: Kind, effects: usize, nuisance: bool) -> diagnosis::generator::Case {
-    use diagnosis::generator::{generate_with, Spec};
+    use diagnosis::generator::{generate_with, Nuisance, Spec};
     let spec = Spec {
         effects,
         extra: false,
-        nuisance,
+        nuisance: if nuisance {
+            Nuisance::TYPICAL
+        } else {
+            Nuisance::NONE
+        },
     };
     generate_with(seed, kind, spec)
 }
@@ -158,11 +162,15 @@ fn x_rms(a: &rt_loop::recording::Recording, b: &rt_loop::recording::Recording) -
 /// still reads back through the format as the declared experiment.
 #[test]
 fn the_nuisance_moves_the_truth_by_less_than_an_effect() {
-    use diagnosis::generator::{generate_with, Spec};
-    let spec = |effects, nuisance| Spec {
+    use diagnosis::generator::{generate_with, Nuisance, Spec};
+    let spec = |effects, nuisance: bool| Spec {
         effects,
         extra: false,
-        nuisance,
+        nuisance: if nuisance {
+            Nuisance::TYPICAL
+        } else {
+            Nuisance::NONE
+        },
     };
     let step = RigParams::default().x_resolution_m;
     for kind in [Kind::Gantry, Kind::CartOnly] {
@@ -183,6 +191,37 @@ fn the_nuisance_moves_the_truth_by_less_than_an_effect() {
             nuisance < 0.5 * effect,
             "{}: {nuisance} vs {effect}",
             kind.name()
+        );
+    }
+}
+
+/// Each part of the nuisance (the benchmark's `--nuisance-parts`) on its own moves
+/// the truth off the replay model, and all of them together are the whole nuisance.
+#[test]
+fn each_part_of_the_nuisance_moves_the_truth_on_its_own() {
+    use diagnosis::generator::{generate_with, Nuisance, Part, Spec};
+    let spec = |nuisance| Spec {
+        effects: 0,
+        extra: false,
+        nuisance,
+    };
+    assert_eq!(Nuisance::TYPICAL.only(|_| true), Nuisance::TYPICAL);
+    assert!(Nuisance::TYPICAL.only(|_| false).is_none());
+    let model = generate_with(3, Kind::Gantry, spec(Nuisance::NONE)).recording;
+    for part in [
+        Part::Parameters,
+        Part::Integrator,
+        Part::Noise,
+        Part::Jitter,
+        Part::Velocity,
+    ] {
+        let only = Nuisance::TYPICAL.only(|p| p == part);
+        assert!(!only.is_none(), "{part:?}");
+        let real = generate_with(3, Kind::Gantry, spec(only)).recording;
+        let moved = x_rms(&model, &real);
+        assert!(
+            moved > 0.0,
+            "{part:?} alone left the truth the replay model"
         );
     }
 }
