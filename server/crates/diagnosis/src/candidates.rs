@@ -436,7 +436,11 @@ pub const TILT_BESIDE_OFFSETS: &str =
 /// Coulomb friction added is the declared one higher (its Stribeck excess the
 /// breakaway force higher), and a dead zone `w` takes `w` off the command as a
 /// Coulomb level `w` takes it off the cart; a gain error `g` scales the force as a
-/// cart mass `m / g` scales its effect (seed eq. 7).
+/// cart mass `m / g` scales its effect (seed eq. 7). With the rod mounted a tilt
+/// also turns the rod's equilibrium by `a` (seed eq. 2's gravity torque at
+/// `theta + a`, as `rt_loop::plant` has it), which no declared parameter makes:
+/// there it passes for the tolerances only within half a count of the angle
+/// encoder, where the reading's zero is not known better.
 pub fn tolerance_equivalent(effect: &str, param: &str, declared: &RigParams) -> Option<f64> {
     let (t, p) = (TOLERANCES, declared);
     let level = |f: fn(&rt_loop::params::FrictionParams) -> f64| {
@@ -446,11 +450,26 @@ pub fn tolerance_equivalent(effect: &str, param: &str, declared: &RigParams) -> 
     match (effect, param) {
         ("cart_coulomb_friction", "stribeck_n") => Some(level(|f| f.breakaway - f.coulomb)),
         ("force_offset" | "cart_coulomb_friction" | "actuator_deadzone", _) => Some(coulomb),
-        ("track_tilt", _) => Some((coulomb / ((p.mc() + p.mp) * p.g)).min(1.0).asin()),
+        ("track_tilt", _) => {
+            let pull = (coulomb / ((p.mc() + p.mp) * p.g)).min(1.0).asin();
+            Some(if p.mp > 0.0 {
+                pull.min(half_angle_count(p))
+            } else {
+                pull
+            })
+        }
         ("cart_mass_error", _) => Some(t.mass * p.mc()),
         ("force_gain_error", _) => Some(t.mass),
         _ => None,
     }
+}
+
+/// Half a count of the angle encoder (rad); 0 without quantisation.
+fn half_angle_count(p: &RigParams) -> f64 {
+    if p.theta_counts_per_rev == 0 {
+        return 0.0;
+    }
+    std::f64::consts::PI / p.theta_counts_per_rev as f64
 }
 
 /// Whether a fitted effect is no larger than the declared parameters within their
@@ -550,8 +569,16 @@ mod tests {
         assert!(!within_tolerances(&mass, &[1.05 * mc], &p));
         let delay = one("actuator_delay", "delay_s", 0.0);
         assert!(!within_tolerances(&delay, &[1e-6], &p));
+        // With the rod on a tilt also turns the rod's equilibrium, which no
+        // tolerance makes: only within half a count of the 4096-count encoder.
+        let with_rod = tolerance_equivalent("track_tilt", "angle_rad", &p).unwrap_or(0.0);
+        assert!(
+            (with_rod - std::f64::consts::PI / 4096.0).abs() < 1e-12,
+            "{with_rod}"
+        );
+        let p = p.without_rod();
         let tilt = tolerance_equivalent("track_tilt", "angle_rad", &p).unwrap_or(0.0);
-        let force = (p.mc() + p.mp) * p.g * tilt.sin();
+        let force = p.mc() * p.g * tilt.sin();
         let coulomb = 0.5 * (p.cart_friction_pos.coulomb + p.cart_friction_neg.coulomb);
         assert!(
             (force - TOLERANCES.friction * coulomb).abs() < 1e-9,

@@ -297,6 +297,39 @@ fn a_loop_that_ends_at_its_end_stop_is_diagnosed_before_it() {
     assert!(truth.contains(&first.effect.as_str()), "{}", r.summary());
 }
 
+/// The generator's inverted rod with a -11 mrad encoder offset and a 23 % heavier
+/// cart, its sensors noisy (0.15 counts, nothing else of the nuisance): the declared
+/// model misses by 35 floors and a 10.9 mrad track tilt (the offset's look-alike
+/// with the rod up) takes it down to 3.3. That tilt was once taken for the
+/// tolerances, as a force of `M g sin(a)` that the friction's 8 % could make, and the
+/// run called `no_significant_mismatch`; with the rod mounted a tilt also turns the
+/// rod's equilibrium, which no tolerance makes beyond half an encoder count.
+#[test]
+fn a_tilt_with_the_rod_on_is_not_taken_for_the_tolerances() {
+    use diagnosis::generator::{generate_with, Nuisance, Part, Spec};
+    let spec = Spec {
+        effects: 2,
+        extra: false,
+        nuisance: Nuisance::TYPICAL.only(|p| p == Part::Noise),
+    };
+    let case = generate_with(1000, Kind::Inverted, spec);
+    assert_eq!(case.effects[0].effect, "angle_sensor_offset");
+    let r = diagnosed(&case).report;
+    assert_ne!(
+        r.verdict,
+        diagnosis::report::Verdict::NoSignificantMismatch,
+        "{}",
+        r.summary()
+    );
+    let first = &r.diagnosis[0];
+    let named = |e: &str| first.effect == e || first.alternatives.iter().any(|a| a.effect == e);
+    assert!(
+        named("angle_sensor_offset") || named("track_tilt"),
+        "{}",
+        r.summary()
+    );
+}
+
 /// The generator's open-loop cart forcing with a 1.12 N force offset (no nuisance):
 /// the verdict's split-friction check matched it only by moving the friction's two
 /// directions apart by 4 tolerances and the cart mass by 3.5, and so called the run
