@@ -452,8 +452,9 @@ pub fn tolerance_equivalent(effect: &str, param: &str, declared: &RigParams) -> 
         ("force_offset" | "cart_coulomb_friction" | "actuator_deadzone", _) => Some(coulomb),
         ("track_tilt", _) => {
             let pull = (coulomb / ((p.mc() + p.mp) * p.g)).min(1.0).asin();
+            let half_count = 0.5 * rt_loop::sensors::Encoders::new(p).theta_resolution();
             Some(if p.mp > 0.0 {
-                pull.min(half_angle_count(p))
+                pull.min(half_count)
             } else {
                 pull
             })
@@ -462,14 +463,6 @@ pub fn tolerance_equivalent(effect: &str, param: &str, declared: &RigParams) -> 
         ("force_gain_error", _) => Some(t.mass),
         _ => None,
     }
-}
-
-/// Half a count of the angle encoder (rad); 0 without quantisation.
-fn half_angle_count(p: &RigParams) -> f64 {
-    if p.theta_counts_per_rev == 0 {
-        return 0.0;
-    }
-    std::f64::consts::PI / p.theta_counts_per_rev as f64
 }
 
 /// Whether a fitted effect is no larger than the declared parameters within their

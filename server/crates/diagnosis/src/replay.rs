@@ -224,11 +224,7 @@ fn run(
     let has_rod = data.configuration != Configuration::CartOnly;
     let offset = if has_rod { e.angle_offset_rad } else { 0.0 };
     let x_res = p.x_resolution_m;
-    let th_res = if p.theta_counts_per_rev == 0 {
-        0.0
-    } else {
-        2.0 * std::f64::consts::PI / p.theta_counts_per_rev as f64
-    };
+    let th_res = rt_loop::sensors::Encoders::new(p).theta_resolution();
     let mut plant = Plant::new(
         p.clone(),
         e.clone(),

@@ -114,6 +114,16 @@ pub enum Part {
     Velocity,
 }
 
+impl Part {
+    pub const ALL: [Part; 5] = [
+        Part::Parameters,
+        Part::Integrator,
+        Part::Noise,
+        Part::Jitter,
+        Part::Velocity,
+    ];
+}
+
 /// Physics outside the effect vocabulary.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(tag = "physics", rename_all = "snake_case")]

@@ -162,26 +162,13 @@ fn x_rms(a: &rt_loop::recording::Recording, b: &rt_loop::recording::Recording) -
 /// still reads back through the format as the declared experiment.
 #[test]
 fn the_nuisance_moves_the_truth_by_less_than_an_effect() {
-    use diagnosis::generator::{generate_with, Nuisance, Spec};
-    let spec = |effects, nuisance: bool| Spec {
-        effects,
-        extra: false,
-        nuisance: if nuisance {
-            Nuisance::TYPICAL
-        } else {
-            Nuisance::NONE
-        },
-    };
     let step = RigParams::default().x_resolution_m;
     for kind in [Kind::Gantry, Kind::CartOnly] {
-        let model = generate_with(3, kind, spec(0, false));
-        let real = generate_with(3, kind, spec(0, true));
+        let model = exact_case(3, kind, 0);
+        let real = nuisance_case(3, kind, 0);
         assert_eq!(real.recording.meta, model.recording.meta, "{}", kind.name());
         let nuisance = x_rms(&model.recording, &real.recording);
-        let effect = x_rms(
-            &model.recording,
-            &generate_with(3, kind, spec(1, false)).recording,
-        );
+        let effect = x_rms(&model.recording, &exact_case(3, kind, 1).recording);
         eprintln!(
             "{}: nuisance {nuisance:.2e} m, one effect {effect:.2e} m",
             kind.name()
@@ -208,13 +195,7 @@ fn each_part_of_the_nuisance_moves_the_truth_on_its_own() {
     assert_eq!(Nuisance::TYPICAL.only(|_| true), Nuisance::TYPICAL);
     assert!(Nuisance::TYPICAL.only(|_| false).is_none());
     let model = generate_with(3, Kind::Gantry, spec(Nuisance::NONE)).recording;
-    for part in [
-        Part::Parameters,
-        Part::Integrator,
-        Part::Noise,
-        Part::Jitter,
-        Part::Velocity,
-    ] {
+    for part in Part::ALL {
         let only = Nuisance::TYPICAL.only(|p| p == part);
         assert!(!only.is_none(), "{part:?}");
         let real = generate_with(3, Kind::Gantry, spec(only)).recording;
