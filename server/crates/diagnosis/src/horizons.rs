@@ -796,6 +796,14 @@ impl Horizon {
         idx.into_iter().filter(|i| i % 2 == 0).collect()
     }
 
+    /// The replays' numbers (start over [`Horizon::samples`], what a replay's
+    /// `keep` is asked) of the segments `idx`: not their indices where a segment
+    /// at an end stop was left out before them.
+    pub fn replay_numbers(&self, idx: &[usize]) -> Vec<usize> {
+        let h = self.samples.max(1);
+        idx.iter().map(|&i| self.segs[i].start / h).collect()
+    }
+
     /// As [`Horizon::residuals`], on the segments `idx`.
     pub fn residuals_on(
         &self,

@@ -221,7 +221,8 @@ impl Problem<'_> {
     /// Normalised refined residuals of `model` on the training part of horizon `h`.
     pub fn horizon_residuals(&self, h: &Horizon, model: &Model) -> Vec<f64> {
         let idx = h.fit_segments(self.train.clone());
-        let keep = |i: usize| idx.binary_search(&i).is_ok();
+        let numbers = h.replay_numbers(&idx);
+        let keep = |i: usize| numbers.binary_search(&i).is_ok();
         let p = predict_segments(
             self.data,
             model,
@@ -241,15 +242,17 @@ impl Problem<'_> {
         let train = self.train.clone();
         let mut order: Vec<usize> = (0..self.horizons.len()).collect();
         order.sort_by_key(|&i| std::cmp::Reverse(self.horizons[i].samples));
-        let mut done: Vec<Option<(Vec<usize>, Prediction)>> = vec![None; self.horizons.len()];
+        type Done = (Vec<usize>, Vec<usize>, Prediction);
+        let mut done: Vec<Option<Done>> = vec![None; self.horizons.len()];
         for &i in &order {
             let h = &self.horizons[i];
             let idx = h.fit_segments(train.clone());
+            let numbers = h.replay_numbers(&idx);
             let replayed: Vec<_> = done
                 .iter()
                 .enumerate()
-                .filter_map(|(j, d)| d.as_ref().map(|(gidx, q)| (&self.horizons[j], gidx, q)))
-                .map(|(g, gidx, q)| (g, q, move |seg: usize| gidx.binary_search(&seg).is_ok()))
+                .filter_map(|(j, d)| d.as_ref().map(|(_, gn, q)| (&self.horizons[j], gn, q)))
+                .map(|(g, gn, q)| (g, q, move |seg: usize| gn.binary_search(&seg).is_ok()))
                 .collect();
             let donors: Vec<Donor> = replayed
                 .iter()
@@ -260,7 +263,7 @@ impl Problem<'_> {
                     replayed: r,
                 })
                 .collect();
-            let keep = |seg: usize| idx.binary_search(&seg).is_ok();
+            let keep = |seg: usize| numbers.binary_search(&seg).is_ok();
             let drive = (h.samples, h.closed());
             let p = predict_sharing(
                 self.data,
@@ -270,13 +273,13 @@ impl Problem<'_> {
                 &keep,
                 &donors,
             );
-            done[i] = Some((idx, p));
+            done[i] = Some((idx, numbers, p));
         }
         self.horizons
             .iter()
             .zip(done)
             .flat_map(|(h, d)| match d {
-                Some((idx, p)) => h.residuals_on(self.data, &p, &idx, robust),
+                Some((idx, _, p)) => h.residuals_on(self.data, &p, &idx, robust),
                 None => Vec::new(),
             })
             .collect()

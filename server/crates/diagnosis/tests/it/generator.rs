@@ -549,3 +549,45 @@ fn a_tilt_found_as_an_encoder_offset_beside_a_force_offset_is_listed() {
     );
     assert!(score(&case, &out, 0.0).right(), "{}", out.report.summary());
 }
+
+/// The generator's cart forcing with a concealed effect and its nuisance pushes the
+/// cart into an end stop, and the refined horizons leave the segments there out.
+/// A training fit replays only the segments it fits, by their number along the
+/// run: its residuals are those of a replay of every segment. Once segments number
+/// differently from their place in the horizon's list, a fit that replayed by the
+/// list's index left some of its segments unreplayed and scored them as diverged.
+#[test]
+fn segments_left_out_at_an_end_stop_do_not_shift_the_ones_a_fit_replays() {
+    use diagnosis::replay::predict;
+    use diagnosis::{Options, Setup};
+    let case = nuisance_case(1001, Kind::CartForcing, 1);
+    let data = diagnosis::data::Data::new(&case.recording, &RigParams::default()).expect("data");
+    let setup = Setup::new(&data, &Options::default());
+    let prob = setup.problem(&data);
+    let shifted = prob.horizons.iter().any(|h| {
+        let fitted = h.fit_segments(prob.train.clone());
+        let starts = h.starts();
+        fitted.iter().any(|&i| starts[i] != i * h.samples)
+    });
+    assert!(
+        shifted,
+        "no fitted segment renumbered: the case tests nothing"
+    );
+    let whole: Vec<f64> = prob
+        .horizons
+        .iter()
+        .flat_map(|h| {
+            let p = predict(&data, &prob.nominal, h.method, 0..data.len(), prob.opts);
+            let idx = h.fit_segments(prob.train.clone());
+            h.residuals_on(&data, &p, &idx, prob.robust)
+        })
+        .collect();
+    let fitted = prob.residuals(&prob.nominal);
+    assert_eq!(fitted.len(), whole.len());
+    for (k, (a, b)) in fitted.iter().zip(&whole).enumerate() {
+        assert!(
+            (a - b).abs() <= 1e-9 * b.abs().max(1.0),
+            "row {k}: {a} against {b}"
+        );
+    }
+}
