@@ -263,7 +263,8 @@ fn benchmark(
                     let case = generator::generate_with(1000 + seed, kind, spec);
                     let t = Instant::now();
                     let out = diagnose(&case.recording, &RigParams::default(), opts, &|_, _| {})?;
-                    let s = generator::score(&case, &out, t.elapsed().as_secs_f64());
+                    let mut s = generator::score(&case, &out, t.elapsed().as_secs_f64());
+                    s.shown = generator::shown(&case, opts);
                     let truth = if case.extras.is_empty() {
                         format!("{:?}", s.truth)
                     } else {
@@ -276,8 +277,13 @@ fn benchmark(
                                 .join(", ")
                         )
                     };
+                    let shown = match s.shown {
+                        Some(true) => " (shown)",
+                        Some(false) => " (not shown)",
+                        None => "",
+                    };
                     println!(
-                        "{:<12} seed {:>4} truth {truth} -> {} {:?} right {} params {:?} improvement {:.2} {:.2} s",
+                        "{:<12} seed {:>4} truth {truth} -> {} {:?} right {} params {:?} improvement {:.2} {:.2} s{shown}",
                         kind.name(),
                         s.seed,
                         s.verdict,
@@ -332,6 +338,28 @@ fn benchmark(
             })
             .collect();
         println!("{name:<38} {:>3.0} %  {}", 100.0 * floor, cells.join("   "));
+    }
+    // Not criteria: the same scores over the cases whose held-out data show their
+    // effects by the search's margin (`generator::shown`), the rest being beyond
+    // any search that must find such a step.
+    type Shown = (&'static str, fn(&Summary) -> (f64, usize));
+    let shown: [Shown; 2] = [
+        ("  of the singles the data show", |s| {
+            (s.top1_single_shown, s.singles_shown)
+        }),
+        ("  of the pairs the data show", |s| {
+            (s.both_found_shown, s.pairs_shown)
+        }),
+    ];
+    for (name, get) in shown {
+        let cells: Vec<String> = summaries
+            .iter()
+            .map(|(_, s)| {
+                let (v, k) = get(s);
+                format!("{:>5.1} % of {k:<3}", 100.0 * v)
+            })
+            .collect();
+        println!("{name:<38}        {}", cells.join("   "));
     }
     Ok(())
 }

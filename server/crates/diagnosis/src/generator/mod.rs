@@ -572,6 +572,9 @@ pub struct CaseScore {
     /// floor units).
     pub improvement: f64,
     pub seconds: f64,
+    /// Whether the held-out data show every concealed effect ([`shown`]), when
+    /// measured.
+    pub shown: Option<bool>,
 }
 
 impl CaseScore {
@@ -694,7 +697,40 @@ pub fn score(case: &Case, outcome: &super::Outcome, seconds: f64) -> CaseScore {
             0.0
         },
         seconds,
+        shown: None,
     }
+}
+
+/// Whether the held-out data show each of a case's concealed effects by the
+/// search's own margin: the true effects, on the declared parameters (what the
+/// search can fit), score at least [`crate::select::SIGNIFICANT_DROP`] below the
+/// same model without any one of them (the declared model, for a single effect),
+/// on the problem the diagnosis scores with `opts`. Nuisance can hide an effect
+/// entirely (a 6 ms lag in a loop of the cart alone: 1.32 floors held out against
+/// the declared model's 1.42), and a search that must find a step of that margin
+/// cannot name what its data do not show. `None` without concealed effects.
+pub fn shown(case: &Case, opts: &super::Options) -> Option<bool> {
+    if case.effects.is_empty() {
+        return None;
+    }
+    let data = super::data::Data::new(&case.recording, &RigParams::default()).ok()?;
+    let setup = super::Setup::new(&data, opts);
+    let prob = setup.problem(&data);
+    let score = |effects: &[NamedEffect]| -> Option<f64> {
+        let mut model = prob.nominal.clone();
+        model.effects = Effects::from_named(effects).ok()?;
+        Some(prob.held_out(&model).1)
+    };
+    let all = score(&case.effects)?;
+    let without_each: Option<Vec<f64>> = (0..case.effects.len())
+        .map(|i| {
+            let mut rest = case.effects.clone();
+            rest.remove(i);
+            score(&rest)
+        })
+        .collect();
+    let keep = 1.0 - super::select::SIGNIFICANT_DROP;
+    Some(without_each?.iter().all(|w| all <= keep * w))
 }
 
 /// Scores over many cases.
@@ -717,6 +753,12 @@ pub struct Summary {
     /// Median held-out improvement over the cases with an effect.
     pub median_improvement: f64,
     pub mean_seconds: f64,
+    /// [`Summary::top1_single`] and [`Summary::both_found`] over the cases whose
+    /// held-out data show their effects ([`shown`]), and how many those are.
+    pub top1_single_shown: f64,
+    pub both_found_shown: f64,
+    pub singles_shown: usize,
+    pub pairs_shown: usize,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -751,6 +793,14 @@ pub fn summarise(scores: &[CaseScore]) -> Summary {
         .map(|s| s.top1)
         .collect();
     let extra: Vec<bool> = scores.iter().filter(|s| s.extra).map(|s| s.top1).collect();
+    let shown_of = |k: usize| -> Vec<bool> {
+        scores
+            .iter()
+            .filter(|s| s.truth.len() == k && s.shown == Some(true))
+            .map(CaseScore::right)
+            .collect()
+    };
+    let (singles_shown, pairs_shown) = (shown_of(1), shown_of(2));
     let perr: Vec<f64> = scores.iter().flat_map(|s| s.param_error.clone()).collect();
     let within: Vec<bool> = perr.iter().map(|e| *e <= 0.25).collect();
     Summary {
@@ -769,5 +819,9 @@ pub fn summarise(scores: &[CaseScore]) -> Summary {
                 .collect(),
         ),
         mean_seconds: scores.iter().map(|s| s.seconds).sum::<f64>() / scores.len().max(1) as f64,
+        singles_shown: singles_shown.len(),
+        pairs_shown: pairs_shown.len(),
+        top1_single_shown: frac(singles_shown),
+        both_found_shown: frac(pairs_shown),
     }
 }

@@ -591,3 +591,26 @@ fn segments_left_out_at_an_end_stop_do_not_shift_the_ones_a_fit_replays() {
         );
     }
 }
+
+/// The benchmark tells the cases whose held-out data show their effects from those
+/// whose nuisance hides them: with its nuisance, the cart alone's 6 ms lag (seed
+/// 1004) scores 1.32 floors held out against the declared model's 1.42, under the
+/// search's 25 % step, while its 0.6-1.5 N dead zone (seed 1001) stands far out.
+/// In a pair, each effect must show beside the other: a gain found alone there
+/// leaves a 4 ms delay (seed 1003) a few per cent.
+#[test]
+fn the_benchmark_tells_what_the_held_out_data_show() {
+    use diagnosis::generator::shown;
+    let opts = diagnosis::Options::default();
+    let single = |seed| nuisance_case(seed, Kind::CartOnly, 1);
+    let lag = single(1004);
+    assert_eq!(lag.effects[0].effect, "actuator_lag");
+    assert_eq!(shown(&lag, &opts), Some(false));
+    let deadzone = single(1001);
+    assert_eq!(deadzone.effects[0].effect, "actuator_deadzone");
+    assert_eq!(shown(&deadzone, &opts), Some(true));
+    let pair = nuisance_case(1003, Kind::CartOnly, 2);
+    assert_eq!(shown(&pair, &opts), Some(false));
+    let clean = nuisance_case(1003, Kind::CartOnly, 0);
+    assert_eq!(shown(&clean, &opts), None);
+}
