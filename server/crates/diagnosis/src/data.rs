@@ -60,6 +60,10 @@ pub struct Data {
     /// Declared values the recording contradicts and what was used instead, one
     /// sentence each (for the report's reader).
     pub adjustments: Vec<String>,
+    /// The samples the recording lacks (rows a logger dropped), filled in so that
+    /// the grid stays whole: a replay runs through them, no residual compares
+    /// them. Empty when none is missing.
+    pub filled: Vec<bool>,
 }
 
 /// Relative tolerance (one bound) of each declared parameter, for the noise floor
@@ -164,11 +168,21 @@ impl Data {
         let mut exp = Experiment::from_recording(rec, base)?;
         let dt = exp.params.dt();
         let t0 = rec.t[0];
+        let t: Vec<f64> = rec.t.iter().map(|v| v - t0).collect();
+        let gaps = missing_samples(&t, dt)?;
+        let mut adjustments = Vec::new();
+        let whole;
+        let (rec, mut filled) = if gaps.is_empty() {
+            (rec, Vec::new())
+        } else {
+            adjustments.push(missing_note(&t, &gaps));
+            let (r, f) = filled_in(rec, &gaps);
+            whole = r;
+            (&whole, f)
+        };
         let mut t: Vec<f64> = rec.t.iter().map(|v| v - t0).collect();
-        check_grid(&t, dt)?;
         let declared = |key: &str| rec.meta.model.as_ref().is_some_and(|m| m.contains_key(key));
         let has_rod = exp.configuration != Configuration::CartOnly && exp.params.mp > 0.0;
-        let mut adjustments = Vec::new();
         let quantisation = [
             resolve_quantisation(
                 &rec.x,
@@ -199,6 +213,7 @@ impl Data {
                 ));
                 cut = rec.head(end);
                 t.truncate(end);
+                filled.truncate(end);
                 &cut
             }
             None => rec,
@@ -256,8 +271,25 @@ impl Data {
             position_sigma: [0.0; 2],
             quantisation,
             adjustments,
+            filled,
         }
         .with_velocity_sigma())
+    }
+
+    /// Whether sample `k` was filled in rather than recorded ([`Data::filled`]).
+    pub fn is_filled(&self, k: usize) -> bool {
+        self.filled.get(k).copied().unwrap_or(false)
+    }
+
+    /// The samples of `range`, every `stride`, that were recorded (not filled in).
+    pub fn recorded(
+        &self,
+        range: std::ops::Range<usize>,
+        stride: usize,
+    ) -> impl Iterator<Item = usize> + '_ {
+        range
+            .step_by(stride.max(1))
+            .filter(move |&k| !self.is_filled(k))
     }
 
     fn with_velocity_sigma(mut self) -> Self {
@@ -370,9 +402,20 @@ pub const HELD_AT_STOP_S: f64 = 0.5;
 /// Fewest samples a recording may have.
 pub const MIN_SAMPLES: usize = 200;
 
+/// Most samples missing in a row that the diagnosis fills in: a logger that
+/// dropped a few rows, not a hole in the run (a replay across a longer one would
+/// be driven by made-up inputs).
+pub const MAX_MISSING_RUN: usize = 5;
+
+/// Most samples missing in all, as a fraction of the run's samples.
+pub const MAX_MISSING_FRACTION: f64 = 0.01;
+
 /// The rows must follow the sample grid `k dt`: jitter within half a period is a
-/// clock's, a gap of two periods a missing sample, a wrong mean spacing a wrong rate.
-fn check_grid(t: &[f64], dt: f64) -> Result<(), DataError> {
+/// clock's, a gap of `m` periods `m - 1` missing samples, a wrong mean spacing a
+/// wrong rate. The gaps, as (the row after the gap, samples missing before it);
+/// an error where rows repeat, or more are missing than [`MAX_MISSING_RUN`] in a
+/// row or [`MAX_MISSING_FRACTION`] in all.
+fn missing_samples(t: &[f64], dt: f64) -> Result<Vec<(usize, usize)>, DataError> {
     let n = t.len();
     // The format says one row per control sample; a wildly different spacing means
     // a wrong sample rate in the sidecar.
@@ -383,25 +426,120 @@ fn check_grid(t: &[f64], dt: f64) -> Result<(), DataError> {
             reason: format!("the rows are {mean_dt:.6} s apart but the sidecar says {dt:.6} s"),
         });
     }
-    // Each row one period after the one before, within a clock's jitter: a gap of
-    // two periods is a missing sample, of none a repeated one.
-    if let Some(k) = (1..n).find(|&k| {
-        let gap = t[k] - t[k - 1];
-        !(0.5 * dt..=1.5 * dt).contains(&gap)
-    }) {
+    let field = |k: usize, what: String| DataError::Field {
+        field: "t".into(),
+        reason: format!(
+            "line {} (t = {} s) comes {:.6} s after the row before, {:.2} sample periods \
+             of {dt} s: {what}",
+            k + 2,
+            t[k],
+            t[k] - t[k - 1],
+            (t[k] - t[k - 1]) / dt
+        ),
+    };
+    let mut gaps = Vec::new();
+    for k in 1..n {
+        let periods = (t[k] - t[k - 1]) / dt;
+        if periods < 0.5 {
+            return Err(field(
+                k,
+                "rows must be one per sample, none repeated".into(),
+            ));
+        }
+        let missing = periods.round() as usize - 1;
+        if missing > MAX_MISSING_RUN {
+            return Err(field(
+                k,
+                format!(
+                    "{missing} samples are missing there; at most {MAX_MISSING_RUN} in a row \
+                     are filled in"
+                ),
+            ));
+        }
+        if missing > 0 {
+            gaps.push((k, missing));
+        }
+    }
+    let total: usize = gaps.iter().map(|g| g.1).sum();
+    if total as f64 > MAX_MISSING_FRACTION * (n + total) as f64 {
         return Err(DataError::Field {
             field: "t".into(),
             reason: format!(
-                "line {} (t = {} s) comes {:.6} s after the row before, {:.2} sample periods \
-                 of {dt} s: rows must be one per sample, none missing or repeated",
-                k + 2,
-                t[k],
-                t[k] - t[k - 1],
-                (t[k] - t[k - 1]) / dt
+                "{total} of the run's {} samples are missing (in {} gaps); at most {} % \
+                 are filled in",
+                n + total,
+                gaps.len(),
+                100.0 * MAX_MISSING_FRACTION
             ),
         });
     }
-    Ok(())
+    Ok(gaps)
+}
+
+/// The report's sentence on the samples filled in.
+fn missing_note(t: &[f64], gaps: &[(usize, usize)]) -> String {
+    let total: usize = gaps.iter().map(|g| g.1).sum();
+    let at: Vec<String> = gaps
+        .iter()
+        .take(5)
+        .map(|&(k, m)| format!("{m} after {:.4} s", t[k - 1]))
+        .collect();
+    let more = if gaps.len() > at.len() { ", ..." } else { "" };
+    format!(
+        "{total} samples are missing from the recording ({}{more}): they are filled in \
+         so that replays run through them, and no residual compares them",
+        at.join(", ")
+    )
+}
+
+/// `rec` with the samples `gaps` lacks filled in, and which rows are filled. Positions take the nearer recorded reading, so that
+/// they stay on the encoders' grid; the other columns are interpolated.
+fn filled_in(rec: &Recording, gaps: &[(usize, usize)]) -> (Recording, Vec<bool>) {
+    let fill = |v: &[f64], nearest: bool| -> Vec<f64> {
+        let mut out = Vec::with_capacity(v.len() + gaps.len());
+        let mut next = gaps.iter().peekable();
+        for (k, &y) in v.iter().enumerate() {
+            if let Some(&(_, m)) = next.next_if(|g| g.0 == k) {
+                let a = v[k - 1];
+                for j in 1..=m {
+                    let f = j as f64 / (m + 1) as f64;
+                    out.push(match (nearest, f < 0.5) {
+                        (true, true) => a,
+                        (true, false) => y,
+                        (false, _) => a + f * (y - a),
+                    });
+                }
+            }
+            out.push(y);
+        }
+        out
+    };
+    let mut filled = Vec::with_capacity(rec.t.len() + gaps.len());
+    let mut next = gaps.iter().peekable();
+    for k in 0..rec.t.len() {
+        if let Some(&(_, m)) = next.next_if(|g| g.0 == k) {
+            filled.extend(std::iter::repeat_n(true, m));
+        }
+        filled.push(false);
+    }
+    let r = Recording {
+        meta: rec.meta.clone(),
+        // Between rows a period of jitter apart at most, interpolated times stay
+        // within it of the grid.
+        t: fill(&rec.t, false),
+        x: fill(&rec.x, true),
+        theta: fill(&rec.theta, true),
+        u: fill(&rec.u, false),
+        r: rec.r.as_deref().map(|v| fill(v, false)),
+        xd: rec.xd.as_deref().map(|v| fill(v, false)),
+        thd: rec.thd.as_deref().map(|v| fill(v, false)),
+        extra: rec
+            .extra
+            .iter()
+            .map(|(k, v)| (k.clone(), fill(v, false)))
+            .collect(),
+    };
+    (r, filled)
 }
 
 /// Step (rad) of an angle encoder of `counts` per turn; 0 for none.

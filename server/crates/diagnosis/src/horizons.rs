@@ -571,7 +571,7 @@ impl Horizon {
         }
         let mut segs = Vec::new();
         for (s, end) in clear_of_end_stops(data, segment_bounds(n, samples, split)) {
-            let rows: Vec<usize> = (s..end).step_by(stride.max(1)).collect();
+            let rows: Vec<usize> = data.recorded(s..end, stride).collect();
             let m = rows.len() * signals.len();
             // Per signal: `meas / sqrt(meas^2 + c^2)`, `c` the RMS over the
             // segment's rows of `(p+ + p-) / 2 - p0`, both moves in quadrature.

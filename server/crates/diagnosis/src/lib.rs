@@ -827,7 +827,7 @@ impl<'a> WithinTolerances<'a> {
         let mut normal = DMatrix::<f64>::zeros(moved.len(), moved.len());
         let mut c = DVector::<f64>::zeros(moved.len());
         for &(s, f) in &prob.floors {
-            for k in prob.train.clone().step_by(prob.stride.max(1)) {
+            for k in prob.data.recorded(prob.train.clone(), prob.stride) {
                 if Self::moves_at(base, moved, k, s, f, &mut c) {
                     normal += &c * c.transpose();
                 }
@@ -879,7 +879,7 @@ impl<'a> WithinTolerances<'a> {
         };
         let mut b = DVector::<f64>::zeros(self.moved.len());
         for &(s, f) in &prob.floors {
-            for k in prob.train.clone().step_by(prob.stride.max(1)) {
+            for k in prob.data.recorded(prob.train.clone(), prob.stride) {
                 if let Some(r) = residual(k, s, f) {
                     if self.columns(k, s, f, &mut c) {
                         b += &c * r;
@@ -893,7 +893,7 @@ impl<'a> WithinTolerances<'a> {
             .iter()
             .map(|&(s, f)| {
                 let (mut ss, mut cnt) = (0.0, 0usize);
-                for k in prob.held.clone() {
+                for k in prob.data.recorded(prob.held.clone(), 1) {
                     match residual(k, s, f) {
                         Some(r) if self.columns(k, s, f, &mut c) => {
                             let e = r + c.dot(&nu);

@@ -21,14 +21,18 @@ pub struct Window {
 /// Threshold (noise-floor units) of the moving RMS that opens a window.
 pub const WINDOW_THRESHOLD: f64 = 3.0;
 
-/// Residual in noise-floor units, sample by sample.
+/// Residual in noise-floor units, sample by sample (0 where the sample was filled
+/// in: no evidence).
 pub fn normalised_residual(data: &Data, p: &Prediction, s: Signal, floor: f64) -> Vec<f64> {
     let rec = &data.signal(s)[p.start..p.start + p.x.len()];
     rec.iter()
         .zip(p.signal(s))
-        .map(|(r, q)| {
+        .enumerate()
+        .map(|(i, (r, q))| {
             let v = (q - r) / floor;
-            if v.is_finite() {
+            if data.is_filled(p.start + i) {
+                0.0
+            } else if v.is_finite() {
                 v
             } else {
                 1e6

@@ -83,13 +83,16 @@ pub fn white_noise(y: &[f64]) -> f64 {
 
 /// Root-mean-square difference between a prediction and the recording.
 pub fn rms_error(data: &Data, p: &Prediction, s: Signal) -> f64 {
-    let rec = &data.signal(s)[p.start..p.start + p.x.len()];
-    let pred = p.signal(s);
-    if rec.is_empty() {
+    let (rec, pred) = (data.signal(s), p.signal(s));
+    let (ss, cnt) = data
+        .recorded(p.start..p.start + pred.len(), 1)
+        .fold((0.0, 0usize), |(ss, cnt), k| {
+            (ss + (rec[k] - pred[k - p.start]).powi(2), cnt + 1)
+        });
+    if cnt == 0 {
         return 0.0;
     }
-    let ss: f64 = rec.iter().zip(pred).map(|(a, b)| (a - b).powi(2)).sum();
-    let v = (ss / rec.len() as f64).sqrt();
+    let v = (ss / cnt as f64).sqrt();
     if v.is_finite() {
         v
     } else {

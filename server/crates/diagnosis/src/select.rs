@@ -201,8 +201,11 @@ impl Problem<'_> {
         let p = predict(self.data, model, self.method, self.train.clone(), self.opts);
         let mut r = Vec::with_capacity(2 * p.x.len() / self.stride + 2);
         for &(s, floor) in &self.floors {
-            let rec = &self.data.signal(s)[p.start..];
-            for (q, y) in p.signal(s).iter().zip(rec).step_by(self.stride) {
+            let (rec, pred) = (self.data.signal(s), p.signal(s));
+            let rows = self
+                .data
+                .recorded(p.start..p.start + pred.len(), self.stride);
+            for (q, y) in rows.map(|k| (pred[k - p.start], rec[k])) {
                 let v = (q - y) / floor;
                 let v = match robust {
                     Some(c) => cauchy(v, c).sqrt().copysign(v),

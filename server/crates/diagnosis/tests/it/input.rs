@@ -53,24 +53,82 @@ fn rates_outside_50_hz_to_10_khz_are_refused_naming_the_field() {
     }
 }
 
-#[test]
-fn a_missing_row_is_refused_naming_t() {
-    let mut rec = cart_run(1000.0, 2e-5, 2.0, None, AXIS);
-    for v in [&mut rec.t, &mut rec.x, &mut rec.theta, &mut rec.u] {
-        v.remove(700);
+/// `rec` without its rows `rows` (ascending), as a logger that dropped them.
+fn dropped(rec: &Recording, rows: &[usize]) -> Recording {
+    let mut out = rec.clone();
+    for &k in rows.iter().rev() {
+        for v in [&mut out.t, &mut out.x, &mut out.theta, &mut out.u] {
+            v.remove(k);
+        }
+        if let Some(r) = out.r.as_mut() {
+            r.remove(k);
+        }
     }
-    let e = Data::new(&rec, &RigParams::default()).unwrap_err();
+    out
+}
+
+#[test]
+fn a_few_missing_rows_are_filled_and_a_hole_is_refused_naming_t() {
+    let rec = cart_run(1000.0, 2e-5, 2.0, None, AXIS);
+    let data = Data::new(
+        &dropped(&rec, &[700, 1200, 1201, 1202]),
+        &RigParams::default(),
+    )
+    .expect("a few rows missing");
+    assert_eq!(data.len(), rec.len(), "the grid made whole");
+    let filled: Vec<usize> = (0..data.len()).filter(|&k| data.is_filled(k)).collect();
+    assert_eq!(filled, [700, 1200, 1201, 1202]);
+    // Filled positions repeat a recorded reading, on the encoder's grid.
+    assert!(data.x[700] == rec.x[699] || data.x[700] == rec.x[701]);
+    let note = data.adjustments.join(" ");
+    assert!(note.contains("4 samples are missing"), "{note}");
+    // Six in a row is a hole, not a dropped row.
+    let holed = dropped(&rec, &(700..706).collect::<Vec<_>>());
+    let e = Data::new(&holed, &RigParams::default()).unwrap_err();
     let msg = e.to_string();
     assert!(
         matches!(&e, DataError::Field { field, .. } if field == "t") && msg.contains("line 702"),
         "{msg}"
     );
+    // More than 1 % missing in all.
+    let sparse: Vec<usize> = (100..1900).step_by(80).collect();
+    let e = Data::new(&dropped(&rec, &sparse), &RigParams::default()).unwrap_err();
+    assert!(e.to_string().contains("are missing"), "{e}");
     // Jitter of a tenth of a period is a clock's, not an error.
     let mut rec = cart_run(1000.0, 2e-5, 2.0, None, AXIS);
     for (k, t) in rec.t.iter_mut().enumerate() {
         *t += 1e-4 * ((k * 7919) % 13) as f64 / 13.0 - 0.5e-4;
     }
     Data::new(&rec, &RigParams::default()).expect("jittered rows");
+}
+
+/// An independent simulator's gantry with a 12 ms actuator lag (tests/data), its
+/// logger having dropped a row, then four in a row, then another: diagnosed as the
+/// whole recording is.
+#[test]
+fn a_recording_with_dropped_rows_is_diagnosed_as_the_whole_one() {
+    let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../tests/data/gantry_square_p1.csv");
+    let whole = Recording::read(&path).expect("recording");
+    let gappy = dropped(&whole, &[3001, 9000, 9001, 9002, 9003, 15007]);
+    let (a, b) = (run(&whole), run(&gappy));
+    assert_eq!(a.report.verdict, b.report.verdict, "{}", b.report.summary());
+    let first = |o: &Outcome| o.report.diagnosis.first().cloned().expect("a finding");
+    let (fa, fb) = (first(&a), first(&b));
+    assert_eq!(fb.effect, "actuator_lag", "{}", b.report.summary());
+    let (ta, tb) = (fa.parameters["tau_s"], fb.parameters["tau_s"]);
+    assert!(
+        (ta - tb).abs() <= 0.05 * ta,
+        "lag {tb} s against {ta} s whole"
+    );
+    let data = Data::new(&gappy, &RigParams::default()).expect("data");
+    assert!(
+        data.adjustments
+            .iter()
+            .any(|s| s.contains("6 samples are missing")),
+        "{:?}",
+        data.adjustments
+    );
 }
 
 #[test]
