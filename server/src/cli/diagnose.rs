@@ -153,10 +153,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         print!("{}", out.report.summary());
         // What the recording showed the declared model to get wrong about itself
         // (another axis's encoder, force or travel), and what was used instead.
-        if let Ok(d) = diagnosis::data::Data::new(&rec, &base) {
-            for a in &d.adjustments {
-                println!("Input: {a}.");
-            }
+        for a in &out.report.input {
+            println!("Input: {a}.");
         }
         println!(
             "Replay: {}; noise floor of the held-out errors {}; {} replays in {elapsed:.2} s.",

@@ -365,6 +365,7 @@ pub fn diagnose(
         // (Such an effect leaves nothing significant: the verdict is then always
         // `no_significant_mismatch`.)
         within_tolerances: tolerated,
+        input: data.adjustments.clone(),
     };
     let traces = traces(&data, &nominal_full, &corrected_full, split);
     let mut ranking = vec![("nominal".to_string(), BTreeMap::new(), sel.nominal.score)];

@@ -75,6 +75,11 @@ pub struct Report {
     /// effect, and the held-out error with and without it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub within_tolerances: Option<Tolerated>,
+    /// What the recording showed of itself that its sidecar did not say or said
+    /// otherwise, and what the diagnosis used instead (another encoder's grid, a
+    /// travel, rows filled in, a run cut at an end stop), one sentence each.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub input: Vec<String>,
 }
 
 /// An effect the declared parameters' tolerances can make, and what it took.

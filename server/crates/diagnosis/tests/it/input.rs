@@ -121,14 +121,16 @@ fn a_recording_with_dropped_rows_is_diagnosed_as_the_whole_one() {
         (ta - tb).abs() <= 0.05 * ta,
         "lag {tb} s against {ta} s whole"
     );
-    let data = Data::new(&gappy, &RigParams::default()).expect("data");
+    // The report says so, as the CLI's `Input:` lines do.
     assert!(
-        data.adjustments
+        b.report
+            .input
             .iter()
             .any(|s| s.contains("6 samples are missing")),
         "{:?}",
-        data.adjustments
+        b.report.input
     );
+    assert!(a.report.input.is_empty(), "{:?}", a.report.input);
 }
 
 #[test]
