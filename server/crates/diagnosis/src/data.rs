@@ -172,17 +172,18 @@ impl Data {
         let gaps = missing_samples(&t, dt)?;
         let mut adjustments = Vec::new();
         let whole;
-        let (rec, mut filled) = if gaps.is_empty() {
-            (rec, Vec::new())
+        let (rec, mut t, mut filled) = if gaps.is_empty() {
+            (rec, t, Vec::new())
         } else {
             adjustments.push(missing_note(&t, &gaps));
             let (r, f) = filled_in(rec, &gaps);
             whole = r;
-            (&whole, f)
+            let t = whole.t.iter().map(|v| v - t0).collect();
+            (&whole, t, f)
         };
-        let mut t: Vec<f64> = rec.t.iter().map(|v| v - t0).collect();
         let declared = |key: &str| rec.meta.model.as_ref().is_some_and(|m| m.contains_key(key));
         let has_rod = exp.configuration != Configuration::CartOnly && exp.params.mp > 0.0;
+        let theta_step = rt_loop::sensors::Encoders::new(&exp.params).theta_resolution();
         let quantisation = [
             resolve_quantisation(
                 &rec.x,
@@ -191,13 +192,8 @@ impl Data {
             ),
             resolve_quantisation(
                 &rec.theta,
-                declared("theta_counts_per_rev")
-                    .then(|| counts_step(exp.params.theta_counts_per_rev)),
-                if has_rod {
-                    counts_step(exp.params.theta_counts_per_rev)
-                } else {
-                    0.0
-                },
+                declared("theta_counts_per_rev").then_some(theta_step),
+                if has_rod { theta_step } else { 0.0 },
             ),
         ];
         apply_quantisation(&mut exp.params, quantisation, &mut adjustments);
@@ -492,8 +488,9 @@ fn missing_note(t: &[f64], gaps: &[(usize, usize)]) -> String {
     )
 }
 
-/// `rec` with the samples `gaps` lacks filled in, and which rows are filled. Positions take the nearer recorded reading, so that
-/// they stay on the encoders' grid; the other columns are interpolated.
+/// `rec` with the samples `gaps` lacks filled in, and which rows are filled.
+/// Positions take the nearer recorded reading, so that they stay on the encoders'
+/// grid; the other columns are interpolated.
 fn filled_in(rec: &Recording, gaps: &[(usize, usize)]) -> (Recording, Vec<bool>) {
     let fill = |v: &[f64], nearest: bool| -> Vec<f64> {
         let mut out = Vec::with_capacity(v.len() + gaps.len());
@@ -540,15 +537,6 @@ fn filled_in(rec: &Recording, gaps: &[(usize, usize)]) -> (Recording, Vec<bool>)
             .collect(),
     };
     (r, filled)
-}
-
-/// Step (rad) of an angle encoder of `counts` per turn; 0 for none.
-fn counts_step(counts: u32) -> f64 {
-    if counts == 0 {
-        0.0
-    } else {
-        2.0 * std::f64::consts::PI / counts as f64
-    }
 }
 
 /// Share of readings that must sit on a grid for the signal to be on it.
