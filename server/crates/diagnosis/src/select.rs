@@ -704,11 +704,32 @@ fn search_from(
                 break;
             }
             screened.sort_by(|a, b| a.0.total_cmp(&b.0));
-            screened.truncate(SCREENED);
-            screened
+            let rest = screened.split_off(SCREENED.min(screened.len()));
+            let mut joint_fits: Vec<Evaluated> = screened
                 .par_iter()
                 .map(|(_, i, v, _, _)| prob.fit_joint(cands, &base, *i, v))
-                .collect()
+                .collect();
+            // One step from a lone fit ranks two look-alikes by where they started
+            // more than by what they explain (the generator's inverted loop with a
+            // 0.83 gain and 2.4 N of Coulomb friction: on top of the gain a dead
+            // zone screened in, the friction out). A look-alike by physics of the
+            // best joint fit that the screen left out is fitted jointly too, so the
+            // choice between them, and the report's alternatives, rest on the same
+            // fit.
+            let best = joint_fits
+                .iter()
+                .min_by(|a, b| a.penalised(cands).total_cmp(&b.penalised(cands)))
+                .and_then(|f| f.terms.last())
+                .map(|t| cands[t.candidate].effect);
+            if let Some(a) = best {
+                let alike: Vec<Evaluated> = rest
+                    .par_iter()
+                    .filter(|s| structural_look_alike(a, cands[s.1].effect, prob.data))
+                    .map(|(_, i, v, _, _)| prob.fit_joint(cands, &base, *i, v))
+                    .collect();
+                joint_fits.extend(alike);
+            }
+            joint_fits
         } else {
             todo.par_iter()
                 .map(|&i| {

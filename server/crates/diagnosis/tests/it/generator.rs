@@ -424,6 +424,38 @@ fn a_pair_hidden_behind_a_look_alike_first_effect_is_found_from_the_runner_up() 
     }
 }
 
+/// The generator's inverted loop with a 0.83 force gain and 2.4 N of Coulomb
+/// friction: on top of the gain, a later round's one-step screen ranks a dead zone,
+/// the friction's look-alike in a closed loop, above the friction itself, which was
+/// then never fitted jointly; the look-alike of the round's best is fitted too, and
+/// the pair is the gain and the friction, both within 25 %.
+#[test]
+fn a_later_round_fits_the_look_alike_that_its_screen_left_out() {
+    use diagnosis::report::Verdict;
+    let case = exact_case(1002, Kind::Inverted, 2);
+    let truth: Vec<&str> = case.effects.iter().map(|e| e.effect.as_str()).collect();
+    assert_eq!(truth, ["force_gain_error", "cart_coulomb_friction"]);
+    let r = &diagnosed(&case).report;
+    assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
+    for (e, key) in [
+        ("force_gain_error", "gain"),
+        ("cart_coulomb_friction", "coulomb_n"),
+    ] {
+        let found = r
+            .diagnosis
+            .iter()
+            .find(|d| d.effect == e)
+            .unwrap_or_else(|| panic!("{e} not found: {}", r.summary()));
+        let truth = case.effects.iter().find(|t| t.effect == e).expect("truth");
+        let neutral = if e == "force_gain_error" { 1.0 } else { 0.0 };
+        let (v, t) = (found.parameters[key], truth.parameters[key]);
+        assert!(
+            (v - t).abs() <= 0.25 * (t - neutral).abs(),
+            "{e} {key} {v} against {t}"
+        );
+    }
+}
+
 /// The benchmark's scoring: a finding stands for a concealed effect it lists as its
 /// alternative only where the experiment cannot tell the two apart. A delay and a lag
 /// act alike within a closed loop (the cart alone under its controller), not in an
