@@ -378,6 +378,27 @@ fn a_first_effect_within_what_the_tolerances_make_is_no_mismatch() {
 /// narrow, and the mass's joint descent from the offset's lone fit stalled at
 /// 96 kg of 111. Descending with the loss's scale widened first (graduated
 /// non-convexity), the joint fit finds both, each within 5 %.
+/// Parameter `key` of `effect` as the report found it and as the case concealed it;
+/// fails, printing the report, if the report does not name the effect.
+fn fitted_and_true(
+    r: &diagnosis::report::Report,
+    case: &diagnosis::generator::Case,
+    effect: &str,
+    key: &str,
+) -> (f64, f64) {
+    let found = r
+        .diagnosis
+        .iter()
+        .find(|d| d.effect == effect)
+        .unwrap_or_else(|| panic!("{effect} not found: {}", r.summary()));
+    let truth = case
+        .effects
+        .iter()
+        .find(|t| t.effect == effect)
+        .expect("truth");
+    (found.parameters[key], truth.parameters[key])
+}
+
 #[test]
 fn a_joint_fit_reaches_a_pair_beyond_the_robust_losss_narrow_valley() {
     use diagnosis::report::Verdict;
@@ -385,13 +406,7 @@ fn a_joint_fit_reaches_a_pair_beyond_the_robust_losss_narrow_valley() {
     let r = &diagnosed(&case).report;
     assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
     for (e, key) in [("force_offset", "offset_n"), ("cart_mass_error", "mass_kg")] {
-        let truth = case.effects.iter().find(|t| t.effect == e).expect("truth");
-        let found = r
-            .diagnosis
-            .iter()
-            .find(|d| d.effect == e)
-            .unwrap_or_else(|| panic!("{e} not found: {}", r.summary()));
-        let (v, t) = (found.parameters[key], truth.parameters[key]);
+        let (v, t) = fitted_and_true(r, &case, e, key);
         assert!((v - t).abs() <= 0.05 * t.abs(), "{e}: {v} against {t}");
     }
 }
@@ -413,13 +428,7 @@ fn a_pair_hidden_behind_a_look_alike_first_effect_is_found_from_the_runner_up() 
         ("cart_mass_error", "mass_kg"),
         ("cart_coulomb_friction", "coulomb_n"),
     ] {
-        let found = r
-            .diagnosis
-            .iter()
-            .find(|d| d.effect == e)
-            .unwrap_or_else(|| panic!("{e} not found: {}", r.summary()));
-        let truth = case.effects.iter().find(|t| t.effect == e).expect("truth");
-        let (v, t) = (found.parameters[key], truth.parameters[key]);
+        let (v, t) = fitted_and_true(r, &case, e, key);
         assert!((v - t).abs() <= 0.25 * t, "{e} {key} {v} against {t}");
     }
 }
@@ -441,14 +450,8 @@ fn a_later_round_fits_the_look_alike_that_its_screen_left_out() {
         ("force_gain_error", "gain"),
         ("cart_coulomb_friction", "coulomb_n"),
     ] {
-        let found = r
-            .diagnosis
-            .iter()
-            .find(|d| d.effect == e)
-            .unwrap_or_else(|| panic!("{e} not found: {}", r.summary()));
-        let truth = case.effects.iter().find(|t| t.effect == e).expect("truth");
         let neutral = if e == "force_gain_error" { 1.0 } else { 0.0 };
-        let (v, t) = (found.parameters[key], truth.parameters[key]);
+        let (v, t) = fitted_and_true(r, &case, e, key);
         assert!(
             (v - t).abs() <= 0.25 * (t - neutral).abs(),
             "{e} {key} {v} against {t}"
