@@ -235,7 +235,8 @@ fn segments(
 
 /// A recording on disk (REC.csv with REC.json, and REC.answer.json when there is
 /// one): every horizon of the ladder with its floor's parts, the declared model's
-/// and (with an answer) the true model's held-out score on it.
+/// and (with an answer) the true model's held-out score on it, and the true model's
+/// without each of its effects in turn (what that effect adds there).
 fn file(path: &str) {
     use diagnosis::data::Data;
     use diagnosis::replay::{predict, Model};
@@ -332,5 +333,18 @@ fn file(path: &str) {
             score(&true_model),
             parts.join(" ")
         );
+        for k in 0..truth.len() {
+            let rest: Vec<_> = truth
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != k)
+                .map(|(_, e)| e.clone())
+                .collect();
+            let m = Model {
+                params: data.params.clone(),
+                effects: rt_loop::effects::Effects::from_named(&rest).unwrap_or_default(),
+            };
+            println!("      without {}: {}", truth[k].effect, score(&m));
+        }
     }
 }
