@@ -45,7 +45,8 @@ pub const AT_FLOOR: f64 = 1.0;
 pub const BEAM: usize = 16;
 /// Candidates of a later round on refined horizons fitted jointly with the effects
 /// already chosen, the best of the screen (one step each from its first-round
-/// values): enough for the chosen one and its look-alikes.
+/// values, after a scan where [`Problem::screen`] needs one): enough for the chosen
+/// one and its look-alikes.
 pub const SCREENED: usize = 4;
 /// Fraction of the training cost that the best of a later round's screen must
 /// take off the effects already chosen for the round to go on to its joint fits.
@@ -461,21 +462,48 @@ impl Problem<'_> {
         self.evaluate(cands, terms, f.cost, f.evaluations + evaluations)
     }
 
+    /// [`Problem::fit_joint`] from each of `starts`, the fit with the lowest
+    /// training cost kept (the replays of all counted).
+    pub fn fit_joint_from(
+        &self,
+        cands: &[Candidate],
+        base: &[Term],
+        new: usize,
+        starts: &[Vec<f64>],
+    ) -> Evaluated {
+        let fits: Vec<Evaluated> = starts
+            .par_iter()
+            .map(|v| self.fit_joint(cands, base, new, v))
+            .collect();
+        let evaluations = fits.iter().map(|f| f.evaluations).sum();
+        let best = fits
+            .into_iter()
+            .min_by(|a, b| a.train_cost.total_cmp(&b.train_cost));
+        match best {
+            Some(f) => Evaluated { evaluations, ..f },
+            None => self.fit_joint(cands, base, new, &cands[new].init()),
+        }
+    }
+
     /// The screen of a later round: `new` (a candidate) on top of the fixed `base`
-    /// terms after one Levenberg-Marquardt step from the best of `start` and (a
-    /// one-parameter effect) a scan near neutral: its training cost, values and
-    /// replays spent.
+    /// terms, whose training cost is `base_cost`, after one Levenberg-Marquardt step
+    /// from `start` (a one-parameter effect scanned near neutral first; one of
+    /// several whose lone fit `stood_in` for the base, scanned over its box when the
+    /// step explains nothing on top of it): its training cost, the values the joint
+    /// fit starts from (the best first) and the replays spent.
     pub fn screen(
         &self,
         cands: &[Candidate],
         base: &[Term],
         new: usize,
         start: &[f64],
-    ) -> (f64, Vec<f64>, usize) {
+        base_cost: f64,
+        stood_in: bool,
+    ) -> (f64, Vec<Vec<f64>>, usize) {
         let resid = |v: &[f64]| self.residuals(&self.model(cands, &added(base, new, v)));
-        // A one-parameter effect that a larger one hid was fitted in the first round
-        // to the larger one's residual, and its value there can lie outside its own
-        // valley: it is scanned near neutral too before its step.
+        // An effect that a larger one hid was fitted in the first round to the larger
+        // one's residual, and its values there can lie outside its own valley. A
+        // one-parameter effect is scanned near neutral before its step.
         let one = cands[new].params.len() == 1;
         let budget = Budget {
             max_iterations: 1,
@@ -485,7 +513,38 @@ impl Problem<'_> {
             grid: Grid::Near,
         };
         let f = fit(&cands[new].params, start, budget, &resid);
-        (f.cost, f.values, f.evaluations)
+        if one || !stood_in || f.cost < base_cost {
+            return (f.cost, vec![f.values], f.evaluations);
+        }
+        // The first-round values of an effect of several parameters can be wrong in
+        // kind as well as in size: a rough spot fitted alone stands in for a Coulomb
+        // friction missing everywhere (the generator's heavy axis with 22 N of
+        // friction and a 40 N spot at -26 mm: the spot's lone fit sat at +100 mm, and
+        // a step from there on top of the friction raised the training cost). An
+        // effect whose lone fit took a share of the training cost (`stood_in`) and
+        // whose step explains nothing on top of the base took the base's share: it
+        // is scanned over its box.
+        let again = fit(
+            &cands[new].params,
+            start,
+            Budget {
+                scan: true,
+                grid: Grid::Box,
+                ..budget
+            },
+            &resid,
+        );
+        let evaluations = f.evaluations + again.evaluations;
+        if again.cost < f.cost {
+            // The scan's cost is at the base's values, and the joint fit moves them:
+            // on the generator's inverted loop with a 0.83 gain and 2.4 N of Coulomb
+            // friction, behind a 0.55 gain that had taken the friction's share, the
+            // box's 0.5 N screened lower than the lone fit's 3.3 N, but only the joint
+            // fit from 3.3 N reached the pair. Both go on to the joint fit.
+            (again.cost, vec![again.values, f.values], evaluations)
+        } else {
+            (f.cost, vec![f.values], evaluations)
+        }
     }
 
     /// `terms` evaluated on the held-out part, with their training cost and the
@@ -552,6 +611,17 @@ pub struct Step {
     /// Candidates of this round the held-out data cannot tell from the chosen one,
     /// each evaluated alone on top of the previous steps.
     pub alternatives: Vec<Evaluated>,
+}
+
+/// A candidate screened in a later round ([`Problem::screen`]).
+struct Screened {
+    /// Its training cost's root with the parameter penalty: the screen's ranking.
+    penalised: f64,
+    candidate: usize,
+    /// The values its joint fit starts from.
+    starts: Vec<Vec<f64>>,
+    evaluations: usize,
+    cost: f64,
 }
 
 /// The outcome of the search.
@@ -658,7 +728,8 @@ fn search_from(
         // candidate's cost has the one valley the first round's scan found (see
         // `Problem::budget`): a later round screens each candidate by one
         // Levenberg-Marquardt step from its first-round values on top of the effects
-        // already chosen, and fits the [`SCREENED`] best jointly with them.
+        // already chosen (after a scan where `Problem::screen` needs one), and fits
+        // the [`SCREENED`] best jointly with them.
         let joint = round > 0 && !prob.horizons.is_empty();
         let tick = || {
             let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
@@ -670,6 +741,14 @@ fn search_from(
                     .last()
                     .filter(|t| t.candidate == i)
                     .map(|t| t.values.clone())
+            })
+        };
+        // Whether candidate `i` alone took at least the screen's gain off the
+        // declared model's training cost in the first round.
+        let stood_in = |i: usize| {
+            singles.iter().any(|s: &Evaluated| {
+                s.terms.last().is_some_and(|t| t.candidate == i)
+                    && s.train_cost < nominal.train_cost * (1.0 - SCREEN_GAIN)
             })
         };
         // A seeded first round reuses the seed's fits, but those left out.
@@ -685,29 +764,39 @@ fn search_from(
                 .cloned()
                 .collect()
         } else if joint {
-            let mut screened: Vec<(f64, usize, Vec<f64>, usize, f64)> = todo
+            let mut screened: Vec<Screened> = todo
                 .par_iter()
                 .map(|&i| {
                     let start = first_values(i).unwrap_or_else(|| cands[i].init());
-                    let (cost, values, evals) = prob.screen(cands, &base, i, &start);
+                    let (cost, starts, evaluations) =
+                        prob.screen(cands, &base, i, &start, current.train_cost, stood_in(i));
                     tick();
                     let penalised =
                         cost.sqrt() * (1.0 + PARAMETER_PENALTY * cands[i].params.len() as f64);
-                    (penalised, i, values, evals, cost)
+                    Screened {
+                        penalised,
+                        candidate: i,
+                        starts,
+                        evaluations,
+                        cost,
+                    }
                 })
                 .collect();
-            evaluations += screened.iter().map(|s| s.3).sum::<usize>();
-            let lowest = screened.iter().map(|s| s.4).fold(f64::INFINITY, f64::min);
+            evaluations += screened.iter().map(|s| s.evaluations).sum::<usize>();
+            let lowest = screened
+                .iter()
+                .map(|s| s.cost)
+                .fold(f64::INFINITY, f64::min);
             // (A NaN cost, from a diverged replay, is no gain either.)
             let gains = lowest < current.train_cost * (1.0 - SCREEN_GAIN);
             if !gains {
                 break;
             }
-            screened.sort_by(|a, b| a.0.total_cmp(&b.0));
+            screened.sort_by(|a, b| a.penalised.total_cmp(&b.penalised));
             let rest = screened.split_off(SCREENED.min(screened.len()));
             let mut joint_fits: Vec<Evaluated> = screened
                 .par_iter()
-                .map(|(_, i, v, _, _)| prob.fit_joint(cands, &base, *i, v))
+                .map(|s| prob.fit_joint_from(cands, &base, s.candidate, &s.starts))
                 .collect();
             // One step from a lone fit ranks two look-alikes by where they started
             // more than by what they explain (the generator's inverted loop with a
@@ -724,8 +813,8 @@ fn search_from(
             if let Some(a) = best {
                 let alike: Vec<Evaluated> = rest
                     .par_iter()
-                    .filter(|s| structural_look_alike(a, cands[s.1].effect, prob.data))
-                    .map(|(_, i, v, _, _)| prob.fit_joint(cands, &base, *i, v))
+                    .filter(|s| structural_look_alike(a, cands[s.candidate].effect, prob.data))
+                    .map(|s| prob.fit_joint_from(cands, &base, s.candidate, &s.starts))
                     .collect();
                 joint_fits.extend(alike);
             }

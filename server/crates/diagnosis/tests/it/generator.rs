@@ -459,6 +459,36 @@ fn a_later_round_fits_the_look_alike_that_its_screen_left_out() {
     }
 }
 
+/// The generator's heavy axis with nuisance, 22 N of Coulomb friction and a 40 N
+/// rough spot 3 cm wide at -26 mm: alone, the spot's fit takes the friction missing
+/// everywhere and lands at +100 mm, and one step from there on top of the friction
+/// raised the training cost, so it was never fitted jointly and the friction stood
+/// alone, `unexplained`. A later round's screen scans such an effect (its lone fit
+/// took a share of the training cost, a step from it on top of the chosen effects
+/// explains nothing) over its box again: the friction and the spot, the spot's
+/// centre within 2 mm.
+#[test]
+fn a_later_round_scans_an_effect_of_several_parameters_again() {
+    use diagnosis::report::Verdict;
+    let case = nuisance_case(1014, Kind::HeavyAxis, 2);
+    let truth: Vec<&str> = case.effects.iter().map(|e| e.effect.as_str()).collect();
+    assert_eq!(
+        truth,
+        ["cart_coulomb_friction", "position_dependent_friction"]
+    );
+    let r = &diagnosed(&case).report;
+    assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
+    for (e, key) in [
+        ("cart_coulomb_friction", "coulomb_n"),
+        ("position_dependent_friction", "force_n"),
+    ] {
+        let (v, t) = fitted_and_true(r, &case, e, key);
+        assert!((v - t).abs() <= 0.25 * t, "{e} {key} {v} against {t}");
+    }
+    let (v, t) = fitted_and_true(r, &case, "position_dependent_friction", "center_m");
+    assert!((v - t).abs() <= 0.002, "centre {v} m against {t} m");
+}
+
 /// The benchmark's scoring: a finding stands for a concealed effect it lists as its
 /// alternative only where the experiment cannot tell the two apart. A delay and a lag
 /// act alike within a closed loop (the cart alone under its controller), not in an
