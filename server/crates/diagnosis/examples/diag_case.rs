@@ -333,18 +333,15 @@ fn file(path: &str) {
             score(&true_model),
             parts.join(" ")
         );
-        for k in 0..truth.len() {
-            let rest: Vec<_> = truth
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| *j != k)
-                .map(|(_, e)| e.clone())
-                .collect();
+        for (e, rest) in truth
+            .iter()
+            .zip(diagnosis::generator::each_left_out(&truth))
+        {
             let m = Model {
                 params: data.params.clone(),
                 effects: rt_loop::effects::Effects::from_named(&rest).unwrap_or_default(),
             };
-            println!("      without {}: {}", truth[k].effect, score(&m));
+            println!("      without {}: {}", e.effect, score(&m));
         }
     }
 }

@@ -462,26 +462,27 @@ impl Problem<'_> {
         self.evaluate(cands, terms, f.cost, f.evaluations + evaluations)
     }
 
-    /// [`Problem::fit_joint`] from each of `starts`, the fit with the lowest
-    /// training cost kept (the replays of all counted).
+    /// [`Problem::fit_joint`] from `start` and, where the screen gave one, from
+    /// `other` too: the fit with the lower training cost (the first on a tie), the
+    /// replays of both counted.
     pub fn fit_joint_from(
         &self,
         cands: &[Candidate],
         base: &[Term],
         new: usize,
-        starts: &[Vec<f64>],
+        start: &[f64],
+        other: Option<&[f64]>,
     ) -> Evaluated {
-        let fits: Vec<Evaluated> = starts
-            .par_iter()
-            .map(|v| self.fit_joint(cands, base, new, v))
-            .collect();
-        let evaluations = fits.iter().map(|f| f.evaluations).sum();
-        let best = fits
-            .into_iter()
-            .min_by(|a, b| a.train_cost.total_cmp(&b.train_cost));
-        match best {
-            Some(f) => Evaluated { evaluations, ..f },
-            None => self.fit_joint(cands, base, new, &cands[new].init()),
+        let f = self.fit_joint(cands, base, new, start);
+        let Some(other) = other else {
+            return f;
+        };
+        let g = self.fit_joint(cands, base, new, other);
+        let evaluations = f.evaluations + g.evaluations;
+        let best = if g.train_cost < f.train_cost { g } else { f };
+        Evaluated {
+            evaluations,
+            ..best
         }
     }
 
@@ -490,7 +491,8 @@ impl Problem<'_> {
     /// from `start` (a one-parameter effect scanned near neutral first; one of
     /// several whose lone fit `stood_in` for the base, scanned over its box when the
     /// step explains nothing on top of it): its training cost, the values the joint
-    /// fit starts from (the best first) and the replays spent.
+    /// fit starts from, the step's values as a second start where the box's scan
+    /// screened lower, and the replays spent.
     pub fn screen(
         &self,
         cands: &[Candidate],
@@ -499,7 +501,7 @@ impl Problem<'_> {
         start: &[f64],
         base_cost: f64,
         stood_in: bool,
-    ) -> (f64, Vec<Vec<f64>>, usize) {
+    ) -> (f64, Vec<f64>, Option<Vec<f64>>, usize) {
         let resid = |v: &[f64]| self.residuals(&self.model(cands, &added(base, new, v)));
         // An effect that a larger one hid was fitted in the first round to the larger
         // one's residual, and its values there can lie outside its own valley. A
@@ -514,7 +516,7 @@ impl Problem<'_> {
         };
         let f = fit(&cands[new].params, start, budget, &resid);
         if one || !stood_in || f.cost < base_cost {
-            return (f.cost, vec![f.values], f.evaluations);
+            return (f.cost, f.values, None, f.evaluations);
         }
         // The first-round values of an effect of several parameters can be wrong in
         // kind as well as in size: a rough spot fitted alone stands in for a Coulomb
@@ -541,9 +543,9 @@ impl Problem<'_> {
             // friction, behind a 0.55 gain that had taken the friction's share, the
             // box's 0.5 N screened lower than the lone fit's 3.3 N, but only the joint
             // fit from 3.3 N reached the pair. Both go on to the joint fit.
-            (again.cost, vec![again.values, f.values], evaluations)
+            (again.cost, again.values, Some(f.values), evaluations)
         } else {
-            (f.cost, vec![f.values], evaluations)
+            (f.cost, f.values, None, evaluations)
         }
     }
 
@@ -618,8 +620,10 @@ struct Screened {
     /// Its training cost's root with the parameter penalty: the screen's ranking.
     penalised: f64,
     candidate: usize,
-    /// The values its joint fit starts from.
-    starts: Vec<Vec<f64>>,
+    /// The values its joint fit starts from, and a second start where the screen
+    /// gave one.
+    start: Vec<f64>,
+    other: Option<Vec<f64>>,
     evaluations: usize,
     cost: f64,
 }
@@ -735,21 +739,21 @@ fn search_from(
             let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             progress(d, total);
         };
+        // Candidate `i`'s lone fit in the first round.
+        let lone = |i: usize| {
+            singles
+                .iter()
+                .find(|s: &&Evaluated| s.terms.last().is_some_and(|t| t.candidate == i))
+        };
         let first_values = |i: usize| {
-            singles.iter().find_map(|s: &Evaluated| {
-                s.terms
-                    .last()
-                    .filter(|t| t.candidate == i)
-                    .map(|t| t.values.clone())
-            })
+            lone(i)
+                .and_then(|s| s.terms.last())
+                .map(|t| t.values.clone())
         };
         // Whether candidate `i` alone took at least the screen's gain off the
         // declared model's training cost in the first round.
         let stood_in = |i: usize| {
-            singles.iter().any(|s: &Evaluated| {
-                s.terms.last().is_some_and(|t| t.candidate == i)
-                    && s.train_cost < nominal.train_cost * (1.0 - SCREEN_GAIN)
-            })
+            lone(i).is_some_and(|s| s.train_cost < nominal.train_cost * (1.0 - SCREEN_GAIN))
         };
         // A seeded first round reuses the seed's fits, but those left out.
         let reused = round == 0 && seeded;
@@ -768,7 +772,7 @@ fn search_from(
                 .par_iter()
                 .map(|&i| {
                     let start = first_values(i).unwrap_or_else(|| cands[i].init());
-                    let (cost, starts, evaluations) =
+                    let (cost, start, other, evaluations) =
                         prob.screen(cands, &base, i, &start, current.train_cost, stood_in(i));
                     tick();
                     let penalised =
@@ -776,7 +780,8 @@ fn search_from(
                     Screened {
                         penalised,
                         candidate: i,
-                        starts,
+                        start,
+                        other,
                         evaluations,
                         cost,
                     }
@@ -796,7 +801,9 @@ fn search_from(
             let rest = screened.split_off(SCREENED.min(screened.len()));
             let mut joint_fits: Vec<Evaluated> = screened
                 .par_iter()
-                .map(|s| prob.fit_joint_from(cands, &base, s.candidate, &s.starts))
+                .map(|s| {
+                    prob.fit_joint_from(cands, &base, s.candidate, &s.start, s.other.as_deref())
+                })
                 .collect();
             // One step from a lone fit ranks two look-alikes by where they started
             // more than by what they explain (the generator's inverted loop with a
@@ -814,7 +821,9 @@ fn search_from(
                 let alike: Vec<Evaluated> = rest
                     .par_iter()
                     .filter(|s| structural_look_alike(a, cands[s.candidate].effect, prob.data))
-                    .map(|s| prob.fit_joint_from(cands, &base, s.candidate, &s.starts))
+                    .map(|s| {
+                        prob.fit_joint_from(cands, &base, s.candidate, &s.start, s.other.as_deref())
+                    })
                     .collect();
                 joint_fits.extend(alike);
             }

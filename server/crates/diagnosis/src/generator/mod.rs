@@ -722,15 +722,23 @@ pub fn shown(case: &Case, opts: &super::Options) -> Option<bool> {
         Some(prob.held_out(&model).1)
     };
     let all = score(&case.effects)?;
-    let without_each: Option<Vec<f64>> = (0..case.effects.len())
-        .map(|i| {
-            let mut rest = case.effects.clone();
-            rest.remove(i);
-            score(&rest)
-        })
+    let without_each: Option<Vec<f64>> = each_left_out(&case.effects)
+        .iter()
+        .map(|rest| score(rest))
         .collect();
     let keep = 1.0 - super::select::SIGNIFICANT_DROP;
     Some(without_each?.iter().all(|w| all <= keep * w))
+}
+
+/// `effects` without each of them in turn, in their order.
+pub fn each_left_out(effects: &[NamedEffect]) -> Vec<Vec<NamedEffect>> {
+    (0..effects.len())
+        .map(|i| {
+            let mut rest = effects.to_vec();
+            rest.remove(i);
+            rest
+        })
+        .collect()
 }
 
 /// Scores over many cases.
