@@ -21,13 +21,14 @@ pub const PARAMETER_PENALTY: f64 = 0.03;
 pub const SIGNIFICANT_DROP: f64 = 0.25;
 /// Fractional drop below the greedy search's final held-out score that a search
 /// from the first round's runner-up must bring, with more effects, to replace it
-/// ([`search`]): at least half of what the greedy search left. Two effects can
-/// together mimic one of the vocabulary, or share a cable's error, to within a
+/// ([`search`]): at least two fifths of what the greedy search left. Two effects
+/// can together mimic one of the vocabulary, or share a cable's error, to within a
 /// third of it (the generator's inverted loop with a track tilt: an angle offset
 /// and a force offset, 30 % below the tilt alone); a look-alike first effect that
-/// took part of a second one's error leaves much more (64-84 % on the generator's
-/// pairs).
-pub const BRANCH_DROP: f64 = 0.5;
+/// took part of a second one's error leaves more (45-84 % on the generator's
+/// pairs; the least, its inverted loop with a 0.83 force gain and 2.4 N of Coulomb
+/// friction and its nuisance: the friction alone at 3.3 N, the pair 45 % below it).
+pub const BRANCH_DROP: f64 = 0.4;
 /// Candidates within this fraction of the best penalised score are look-alikes.
 pub const LOOK_ALIKE: f64 = 0.10;
 

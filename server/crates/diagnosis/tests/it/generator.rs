@@ -459,6 +459,31 @@ fn a_later_round_fits_the_look_alike_that_its_screen_left_out() {
     }
 }
 
+/// The same loop and pair with the generator's nuisance: the greedy search takes
+/// the friction alone (at 3.3 N it stands in for the gain too), the branch from the
+/// runner-up ends on the gain and the friction 45 % lower, and that branch is kept:
+/// both within 25 %.
+#[test]
+fn a_branch_that_ends_well_below_the_greedy_search_is_kept() {
+    use diagnosis::report::Verdict;
+    let case = nuisance_case(1002, Kind::Inverted, 2);
+    let truth: Vec<&str> = case.effects.iter().map(|e| e.effect.as_str()).collect();
+    assert_eq!(truth, ["force_gain_error", "cart_coulomb_friction"]);
+    let r = &diagnosed(&case).report;
+    assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
+    for (e, key) in [
+        ("force_gain_error", "gain"),
+        ("cart_coulomb_friction", "coulomb_n"),
+    ] {
+        let neutral = if e == "force_gain_error" { 1.0 } else { 0.0 };
+        let (v, t) = fitted_and_true(r, &case, e, key);
+        assert!(
+            (v - t).abs() <= 0.25 * (t - neutral).abs(),
+            "{e} {key} {v} against {t}"
+        );
+    }
+}
+
 /// The generator's heavy axis with nuisance, 22 N of Coulomb friction and a 40 N
 /// rough spot 3 cm wide at -26 mm: alone, the spot's fit takes the friction missing
 /// everywhere and lands at +100 mm, and one step from there on top of the friction
