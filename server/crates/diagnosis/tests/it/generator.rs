@@ -440,23 +440,7 @@ fn a_pair_hidden_behind_a_look_alike_first_effect_is_found_from_the_runner_up() 
 /// the pair is the gain and the friction, both within 25 %.
 #[test]
 fn a_later_round_fits_the_look_alike_that_its_screen_left_out() {
-    use diagnosis::report::Verdict;
-    let case = exact_case(1002, Kind::Inverted, 2);
-    let truth: Vec<&str> = case.effects.iter().map(|e| e.effect.as_str()).collect();
-    assert_eq!(truth, ["force_gain_error", "cart_coulomb_friction"]);
-    let r = &diagnosed(&case).report;
-    assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
-    for (e, key) in [
-        ("force_gain_error", "gain"),
-        ("cart_coulomb_friction", "coulomb_n"),
-    ] {
-        let neutral = if e == "force_gain_error" { 1.0 } else { 0.0 };
-        let (v, t) = fitted_and_true(r, &case, e, key);
-        assert!(
-            (v - t).abs() <= 0.25 * (t - neutral).abs(),
-            "{e} {key} {v} against {t}"
-        );
-    }
+    gain_and_coulomb_found(&exact_case(1002, Kind::Inverted, 2));
 }
 
 /// The same loop and pair with the generator's nuisance: the greedy search takes
@@ -465,18 +449,23 @@ fn a_later_round_fits_the_look_alike_that_its_screen_left_out() {
 /// both within 25 %.
 #[test]
 fn a_branch_that_ends_well_below_the_greedy_search_is_kept() {
+    gain_and_coulomb_found(&nuisance_case(1002, Kind::Inverted, 2));
+}
+
+/// `case` conceals a force gain and Coulomb friction, and its report explains it
+/// by both, each within 25 % of its deviation from neutral.
+fn gain_and_coulomb_found(case: &diagnosis::generator::Case) {
     use diagnosis::report::Verdict;
-    let case = nuisance_case(1002, Kind::Inverted, 2);
     let truth: Vec<&str> = case.effects.iter().map(|e| e.effect.as_str()).collect();
     assert_eq!(truth, ["force_gain_error", "cart_coulomb_friction"]);
-    let r = &diagnosed(&case).report;
+    let r = &diagnosed(case).report;
     assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
     for (e, key) in [
         ("force_gain_error", "gain"),
         ("cart_coulomb_friction", "coulomb_n"),
     ] {
         let neutral = if e == "force_gain_error" { 1.0 } else { 0.0 };
-        let (v, t) = fitted_and_true(r, &case, e, key);
+        let (v, t) = fitted_and_true(r, case, e, key);
         assert!(
             (v - t).abs() <= 0.25 * (t - neutral).abs(),
             "{e} {key} {v} against {t}"
