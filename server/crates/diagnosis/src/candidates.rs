@@ -298,6 +298,12 @@ pub fn vocabulary(data: &Data) -> Vec<Candidate> {
             ),
         ],
     );
+    // Twelve points over the box, not six: in a closed loop a mass error's
+    // training cost can have valleys closer than six points' spacing of 0.43 mc
+    // (the generator's inverted rod with a 0.59 kg cart, 31 % light, and its
+    // nuisance: valleys at 0.53 and 0.66 kg; the six-point grid's 0.53 kg found the
+    // one that scores worse than the declared model held out, and a force gain was
+    // named first). Six more replays a recording.
     add(
         "cart_mass_error",
         "effective cart mass differs (eq. 7)",
@@ -309,7 +315,7 @@ pub fn vocabulary(data: &Data) -> Vec<Candidate> {
             mc,
             0.2 * mc,
             Linear,
-            6,
+            12,
             "the true effective cart mass (kg), eq. 7",
         )],
     );

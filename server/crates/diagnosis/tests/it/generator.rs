@@ -473,6 +473,25 @@ fn gain_and_coulomb_found(case: &diagnosis::generator::Case) {
     }
 }
 
+/// The generator's inverted loop with a 0.59 kg cart (declared 0.86 kg) and its
+/// nuisance: the mass's training cost has two valleys, at 0.53 and 0.66 kg, and the
+/// first, which a six-point scan of the box found, scores worse held out than the
+/// declared model, so a force gain was named first. The twelve-point scan finds the
+/// other: the mass named first, within 30 % of its deviation from the declared
+/// mass.
+#[test]
+fn a_light_cart_in_a_closed_loop_is_named_before_a_gain() {
+    let case = nuisance_case(1002, Kind::Inverted, 1);
+    let r = explained_single(&case, "cart_mass_error");
+    assert_eq!(r.diagnosis[0].effect, "cart_mass_error", "{}", r.summary());
+    let declared = RigParams::default().mc();
+    let (v, t) = fitted_and_true(&r, &case, "cart_mass_error", "mass_kg");
+    assert!(
+        (v - t).abs() <= 0.3 * (t - declared).abs(),
+        "mass {v} kg against {t} kg (declared {declared} kg)"
+    );
+}
+
 /// The generator's heavy axis with nuisance, 22 N of Coulomb friction and a 40 N
 /// rough spot 3 cm wide at -26 mm: alone, the spot's fit takes the friction missing
 /// everywhere and lands at +100 mm, and one step from there on top of the friction
