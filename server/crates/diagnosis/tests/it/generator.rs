@@ -373,11 +373,6 @@ fn a_first_effect_within_what_the_tolerances_make_is_no_mismatch() {
         .contains("Within the declared parameters' tolerances"));
 }
 
-/// The generator's heavy axis with a 17 N force offset and a 17 % heavier mass, no
-/// quantisation declared: the floor is 1 um and the robust loss's valley as
-/// narrow, and the mass's joint descent from the offset's lone fit stalled at
-/// 96 kg of 111. Descending with the loss's scale widened first (graduated
-/// non-convexity), the joint fit finds both, each within 5 %.
 /// Parameter `key` of `effect` as the report found it and as the case concealed it;
 /// fails, printing the report, if the report does not name the effect.
 fn fitted_and_true(
@@ -399,6 +394,11 @@ fn fitted_and_true(
     (found.parameters[key], truth.parameters[key])
 }
 
+/// The generator's heavy axis with a 17 N force offset and a 17 % heavier mass, no
+/// quantisation declared: the floor is 1 um and the robust loss's valley as
+/// narrow, and the mass's joint descent from the offset's lone fit stalled at
+/// 96 kg of 111. Descending with the loss's scale widened first (graduated
+/// non-convexity), the joint fit finds both, each within 5 %.
 #[test]
 fn a_joint_fit_reaches_a_pair_beyond_the_robust_losss_narrow_valley() {
     use diagnosis::report::Verdict;
@@ -455,22 +455,35 @@ fn a_branch_that_ends_well_below_the_greedy_search_is_kept() {
 /// `case` conceals a force gain and Coulomb friction, and its report explains it
 /// by both, each within 25 % of its deviation from neutral.
 fn gain_and_coulomb_found(case: &diagnosis::generator::Case) {
+    pair_explained(
+        case,
+        [
+            ("force_gain_error", "gain", 1.0),
+            ("cart_coulomb_friction", "coulomb_n", 0.0),
+        ],
+    );
+}
+
+/// `case` conceals the two effects of `pair` (effect, key parameter, its neutral
+/// value), in that order, and its report is `explained` by both, each key within
+/// 25 % of its deviation from neutral.
+fn pair_explained(
+    case: &diagnosis::generator::Case,
+    pair: [(&str, &str, f64); 2],
+) -> diagnosis::report::Report {
     use diagnosis::report::Verdict;
     let truth: Vec<&str> = case.effects.iter().map(|e| e.effect.as_str()).collect();
-    assert_eq!(truth, ["force_gain_error", "cart_coulomb_friction"]);
-    let r = &diagnosed(case).report;
+    assert_eq!(truth, pair.map(|(e, _, _)| e));
+    let r = diagnosed(case).report;
     assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
-    for (e, key) in [
-        ("force_gain_error", "gain"),
-        ("cart_coulomb_friction", "coulomb_n"),
-    ] {
-        let neutral = if e == "force_gain_error" { 1.0 } else { 0.0 };
-        let (v, t) = fitted_and_true(r, case, e, key);
+    for (e, key, neutral) in pair {
+        let (v, t) = fitted_and_true(&r, case, e, key);
         assert!(
             (v - t).abs() <= 0.25 * (t - neutral).abs(),
             "{e} {key} {v} against {t}"
         );
     }
+    r
 }
 
 /// The generator's inverted loop with a 0.59 kg cart (declared 0.86 kg) and its
@@ -502,22 +515,14 @@ fn a_light_cart_in_a_closed_loop_is_named_before_a_gain() {
 /// centre within 2 mm.
 #[test]
 fn a_later_round_scans_an_effect_of_several_parameters_again() {
-    use diagnosis::report::Verdict;
     let case = nuisance_case(1014, Kind::HeavyAxis, 2);
-    let truth: Vec<&str> = case.effects.iter().map(|e| e.effect.as_str()).collect();
-    assert_eq!(
-        truth,
-        ["cart_coulomb_friction", "position_dependent_friction"]
+    let r = &pair_explained(
+        &case,
+        [
+            ("cart_coulomb_friction", "coulomb_n", 0.0),
+            ("position_dependent_friction", "force_n", 0.0),
+        ],
     );
-    let r = &diagnosed(&case).report;
-    assert_eq!(r.verdict, Verdict::Explained, "{}", r.summary());
-    for (e, key) in [
-        ("cart_coulomb_friction", "coulomb_n"),
-        ("position_dependent_friction", "force_n"),
-    ] {
-        let (v, t) = fitted_and_true(r, &case, e, key);
-        assert!((v - t).abs() <= 0.25 * t, "{e} {key} {v} against {t}");
-    }
     let (v, t) = fitted_and_true(r, &case, "position_dependent_friction", "center_m");
     assert!((v - t).abs() <= 0.002, "centre {v} m against {t} m");
 }
